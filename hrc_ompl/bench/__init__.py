@@ -1,0 +1,1 @@
+"""Benchmark suites behind ``hrc-ompl bench``; each module is one suite."""
