@@ -33,3 +33,7 @@ class TimingError(HrcOmplError):
 
 class SafetyHold(HrcOmplError):
     """Raised where fail-safe logic must stop the arm (stale or invalid data)."""
+
+
+class OptionalDependencyError(HrcOmplError, ImportError):
+    """An optional extra (``mediapipe``, ``ray``) is missing; the message says what to install."""
