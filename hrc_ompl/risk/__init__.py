@@ -33,8 +33,17 @@ pick-and-place poses over the table (``hrc_ompl.robot.UR16e``):
   the person (4.3 % of all configurations): the rest of the workspace is free.
 
 Backends: a fused numba kernel (default), vectorised numpy, torch (CPU or
-GPU) and a literal triple-loop reference; they agree to 1e-6. Missing
+GPU), a literal triple-loop reference and ``numba_v1`` (the first fused
+kernel, kept as the benchmark baseline); they agree to 1e-6. Missing
 joints, spread and several people: see :class:`RiskField`.
+
+Speed (``hrc-ompl bench risk``): the numba kernel culls (link, capsule,
+step) pairs with exact distance bounds before the per-sample distances
+(:mod:`hrc_ompl.risk._numba`), so a walk-by costs a few microseconds per
+configuration; with nothing to cull (a person wrapped around the arm) every
+one of the 98 x 15 x 11 = 16 170 sample distances is computed, ~12x
+slower. Batches of >= 512 configurations use numba's threads
+(``RiskConfig.parallel``); a planner's batches of 10-200 run serially.
 """
 
 from hrc_ompl.risk.config import BACKENDS, RiskConfig, default_weights, phi

@@ -1,27 +1,45 @@
 """Fused numba kernels of the risk field (the fast default backend).
 
-One pass per configuration and robot link:
+Per configuration and robot link ``l`` (capsule axis ``a -> b``, radius
+``r_l``), a hierarchy of exact culling tests decides which (human capsule
+``k``, step ``i``) pairs can contribute at all; only those reach the
+per-sample distances:
 
-1. broad phase, per human capsule ``k``: the link's bounding sphere, then
-   its axis segment, against ``k``'s bounding sphere over the whole horizon;
-   for the survivors, per step ``i``: the link sphere against ``k``'s sphere
-   at ``i``, then the exact capsule-capsule distance. Every test is a lower
-   bound on the distance from any surface sample of the link to capsule
-   ``k``, so a pair it rejects (bound > ``d_th``) has Φ = 0 for every sample:
-   the broad phase never changes the result (``broad_phase=False`` skips it);
-2. the surviving (capsule, step) pairs are packed into contiguous scratch
-   and every surface sample of the link runs over them in a branch-free,
-   SIMD-vectorised loop (signed point-capsule distance, Φ with cos replaced
-   by a 1e-14-accurate polynomial), accumulated per step with the weights.
+1. per ``k``, against bounds of ``k`` over the whole horizon: the link's
+   bounding sphere against ``k``'s horizon bounding sphere, then against
+   ``k``'s *swept capsule* (the segment from its first to its last
+   bounding-sphere centre, radius covering every step: tight for a walking
+   person);
+2. per surviving ``(k, i)``: the link's axis against ``k``'s bounding
+   sphere at step ``i``; then the exact capsule-capsule distance
+   (segment-segment distance ``- r_l - r_k``), skipped when the distance
+   from the link axis to ``k``'s axis centre already proves the pair is
+   within reach (it is an upper bound).
 
-Compiled once (``cache=True``). Single-threaded by default; a ``prange``
-variant over chunks of configurations gives bit-identical results.
+Every test is a lower bound on the distance from any surface sample of the
+link to capsule ``k``, so a pair it rejects (bound > ``d_th``) has Φ = 0 for
+every sample: culling never changes the result (``broad_phase=False``
+evaluates every pair; the sums are bit-identical). Then, for each surviving
+pair, the link's surface samples (padded to a multiple of 4 with far-away
+points that add exactly 0) run through a branch-free, SIMD-vectorised loop:
+signed point-capsule distance, then Φ with cos replaced by a
+1e-14-accurate polynomial.
+
+Everything that does not depend on ``q`` (capsule axes, reciprocal squared
+lengths, per-step and horizon bounds with ``d_th`` folded in) is packed once
+per field (:func:`prepare`). Compiled once (``cache=True``). Batches of at
+least :data:`PARALLEL_MIN_BATCH` configurations run over numba's threads
+unless ``parallel=False`` (:func:`use_threads`); each configuration is
+computed by one thread with the same code, so the results are
+bit-identical to the serial kernel.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -51,29 +69,121 @@ _COS_C = (
     2.085885575375812e-09,
     -1.101374547118894e-11,
 )
-_C0, _C1, _C2, _C3, _C4, _C5, _C6, _C7 = _COS_C
 
+#: Padding samples sit here (m): farther than any d_th from any person, so
+#: each adds exactly Φ = 0.
+_FAR_M = 1.0e6
+#: Samples per link are padded to a multiple of this (SIMD width).
+_PAD = 4
 #: Configurations per parallel work item.
-_CHUNK = 64
+_CHUNK = 32
+#: Batches below this size always run serially (thread wake-up dominates).
+PARALLEL_MIN_BATCH = 512
+#: ``limit`` meaning "no early exit" (finite: the Φ loop is compiled with fastmath).
+_NO_LIMIT = 1.0e300
+#: Early exit needs the partial sum to beat the threshold by this relative
+#: margin, so the decision always equals ``total >= limit`` (rounding of the
+#: partial sums is ~1e-13 relative).
+_EXIT_MARGIN = 1e-9
 
-# fastmath (inner Φ loop only) lets LLVM contract multiply-adds and vectorise;
-# every input is finite (checked at the API edge), so the no-NaN/no-inf
-# assumptions hold there. The control code (which compares with inf) is
-# compiled without it.
-_FAST = True
+# Per-step human fields, hs[k, field, step].
+_AX, _AY, _AZ, _VX, _VY, _VZ, _INV, _R, _SCX, _SCY, _SCZ, _SRT, _RT = range(13)
+# Horizon fields per capsule, hk[field, k].
+_HCX, _HCY, _HCZ, _HRT, _WAX, _WAY, _WAZ, _WVX, _WVY, _WVZ, _WINV, _WRT = range(12)
+
+
+def prepare(h, d_th):
+    """Pack the q-independent human data of a field for the kernels (cached on ``h``).
+
+    Returns ``hs (K, 13, S)`` per-step data (axis start, axis vector,
+    1/|axis|^2, radius, bounding-sphere centre, sphere radius + d_th,
+    radius + d_th), ``hk (12, K)`` horizon bounds (horizon sphere centre
+    and radius + d_th; swept-capsule axis start, vector, 1/|vector|^2,
+    radius + d_th) and ``kc (8,)`` the Φ polynomial (:func:`phi_coefficients`).
+    """
+    cache = getattr(h, "_nb2", None)
+    if cache is not None and cache[0] == d_th:
+        return cache[1:]
+    hu = h.b - h.a
+    len2 = np.sum(hu * hu, axis=-1)
+    ok = len2 > SEG_EPS_M2
+    hinv = np.where(ok, 1.0 / np.where(ok, len2, 1.0), 0.0)
+    per_step = np.concatenate(
+        [h.a, hu, hinv[..., None], h.r[..., None], h.sc, (h.sr + d_th)[..., None],
+         (h.r + d_th)[..., None]],
+        axis=-1,
+    )  # fmt: skip
+    hs = np.ascontiguousarray(np.transpose(per_step, (1, 2, 0)))
+    # swept capsule: first -> last sphere centre, radius covering every step's sphere
+    w0, wv = h.sc[0], h.sc[-1] - h.sc[0]  # (K, 3)
+    wl2 = np.sum(wv * wv, axis=-1)
+    wok = wl2 > SEG_EPS_M2
+    winv = np.where(wok, 1.0 / np.where(wok, wl2, 1.0), 0.0)
+    t = np.clip(np.sum((h.sc - w0) * wv, axis=-1) * winv, 0.0, 1.0)  # (S, K)
+    off = np.linalg.norm(h.sc - (w0 + t[..., None] * wv), axis=-1)
+    rho = (off + h.sr).max(axis=0)
+    hk = np.ascontiguousarray(
+        np.concatenate(
+            [h.hc, (h.hr + d_th)[:, None], w0, wv, winv[:, None], (rho + d_th)[:, None]], axis=1
+        ).T
+    )
+    kc = phi_coefficients(d_th)
+    object.__setattr__(h, "_nb2", (d_th, hs, hk, kc))
+    return hs, hk, kc
 
 
 @njit(cache=True, inline="always")
-def _cos_quarter(x):
-    """cos(x) for x in [0, π/2] by a degree-14 polynomial (vectorisable)."""
-    x2 = x * x
-    return _C0 + x2 * (_C1 + x2 * (_C2 + x2 * (_C3 + x2 * (_C4 + x2 * (
-        _C5 + x2 * (_C6 + x2 * _C7))))))  # fmt: skip
+def _clamp01(x):
+    return min(max(x, 0.0), 1.0)
+
+
+@njit(cache=True, inline="always")
+def _point_seg_d2(px, py, pz, ax, ay, az, vx, vy, vz, inv):
+    """Squared distance from p to segment a + t v (``inv`` = 1/|v|^2, 0 if degenerate)."""
+    wx, wy, wz = px - ax, py - ay, pz - az
+    t = _clamp01((wx * vx + wy * vy + wz * vz) * inv)
+    ex, ey, ez = wx - t * vx, wy - t * vy, wz - t * vz
+    return ex * ex + ey * ey + ez * ez
+
+
+@njit(cache=True, inline="always")
+def _seg_seg_d2(p1x, p1y, p1z, d1x, d1y, d1z, inv_a, p2x, p2y, p2z, d2x, d2y, d2z, inv_e):
+    """Squared distance of segments p1 + s d1 and p2 + t d2, s, t in [0, 1].
+
+    Ericson's closest-point construction (as :func:`hrc_ompl.risk._geom.segment_closest`)
+    with the reciprocal squared lengths ``inv_a``, ``inv_e`` precomputed
+    (0 for a degenerate segment), written with selects.
+    """
+    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c = d1x * rx + d1y * ry + d1z * rz
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    denom = a * e - b * b
+    s = 0.0
+    if denom > 1e-12 * a * e:
+        s = _clamp01((b * f - c * e) / denom)
+    t = (b * s + f) * inv_e
+    s_lo = _clamp01(-c * inv_a)
+    s_hi = _clamp01((b - c) * inv_a)
+    s = s_lo if t < 0.0 else (s_hi if t > 1.0 else s)
+    t = _clamp01(t)
+    if not inv_e > 0.0:  # second segment is a point
+        s = s_lo
+        t = 0.0
+    if not inv_a > 0.0:  # first segment is a point
+        s = 0.0
+        t = _clamp01(f * inv_e)
+    ex = rx + s * d1x - t * d2x
+    ey = ry + s * d1y - t * d2y
+    ez = rz + s * d1z - t * d2z
+    return ex * ex + ey * ey + ez * ez
 
 
 @njit(cache=True, inline="always")
 def _link_samples(caps, bi, li, r, pattern, sx, sy, sz):
-    """Surface samples of link ``li`` of config ``bi`` into ``sx, sy, sz`` ``(P,)``.
+    """Surface samples of link ``li`` of config ``bi`` into ``sx, sy, sz[:P]``.
 
     Same construction as :func:`hrc_ompl.risk.config.surface_samples`.
     """
@@ -102,265 +212,274 @@ def _link_samples(caps, bi, li, r, pattern, sx, sy, sz):
         sz[pj] = az + t * vz + r * (c * e1z + s * e2z + w * uz)
 
 
-@njit(cache=True)
-def _samples(caps, rrad, pattern, out):
-    """All surface samples ``out (B, L*P, 3)`` (for tests and the clearance path)."""
-    n_b, n_l = caps.shape[0], caps.shape[1]
-    n_p = pattern.shape[0]
-    sx, sy, sz = np.empty(n_p), np.empty(n_p), np.empty(n_p)
-    for bi in range(n_b):
-        for li in range(n_l):
-            _link_samples(caps, bi, li, rrad[li], pattern, sx, sy, sz)
-            for pj in range(n_p):
-                out[bi, li * n_p + pj, 0] = sx[pj]
-                out[bi, li * n_p + pj, 1] = sy[pj]
-                out[bi, li * n_p + pj, 2] = sz[pj]
+def phi_coefficients(d_th):
+    """``(8,)`` coefficients of Φ(d) = cos(π d / (2 d_th)) as a polynomial in d² on [0, d_th].
 
-
-@njit(cache=True, inline="always")
-def _point_seg_d2(px, py, pz, ax, ay, az, vx, vy, vz):
-    """Squared distance from point p to segment a + t v, t in [0, 1]."""
-    wx, wy, wz = px - ax, py - ay, pz - az
-    den = vx * vx + vy * vy + vz * vz
-    t = 0.0
-    if den > SEG_EPS_M2:
-        t = min(max((wx * vx + wy * vy + wz * vz) / den, 0.0), 1.0)
-    ex, ey, ez = wx - t * vx, wy - t * vy, wz - t * vz
-    return ex * ex + ey * ey + ez * ez
-
-
-@njit(cache=True, inline="always")
-def _seg_seg_d2(p1x, p1y, p1z, d1x, d1y, d1z, p2x, p2y, p2z, d2x, d2y, d2z):
-    """Squared distance between segments p1 + s d1 and p2 + t d2 (s, t in [0, 1])."""
-    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * rx + d2y * ry + d2z * rz
-    c = d1x * rx + d1y * ry + d1z * rz
-    b = d1x * d2x + d1y * d2y + d1z * d2z
-    s = 0.0
-    t = 0.0
-    if a > SEG_EPS_M2 and e > SEG_EPS_M2:
-        denom = a * e - b * b
-        if denom > 1e-12 * a * e:
-            s = min(max((b * f - c * e) / denom, 0.0), 1.0)
-        t = (b * s + f) / e
-        if t < 0.0:
-            t = 0.0
-            s = min(max(-c / a, 0.0), 1.0)
-        elif t > 1.0:
-            t = 1.0
-            s = min(max((b - c) / a, 0.0), 1.0)
-    elif a > SEG_EPS_M2:
-        s = min(max(-c / a, 0.0), 1.0)
-    elif e > SEG_EPS_M2:
-        t = min(max(f / e, 0.0), 1.0)
-    ex = rx + s * d1x - t * d2x
-    ey = ry + s * d1y - t * d2y
-    ez = rz + s * d1z - t * d2z
-    return ex * ex + ey * ey + ez * ez
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _phi_pairs(qx, qy, qz, pk, m, d_th, scale):
-    """Add Φ(sample -> capsule) into ``pk[8, :m]`` for the ``m`` packed pairs.
-
-    Branch-free (selects only), so LLVM vectorises it. ``pk`` rows: axis
-    start x, y, z, axis vector x, y, z, 1/|axis|^2, radius, accumulator.
+    :data:`_COS_C` with the scale folded in (``c_i (π / (2 d_th))^(2 i)``).
     """
-    for i in range(m):
-        wx = qx - pk[0, i]
-        wy = qy - pk[1, i]
-        wz = qz - pk[2, i]
-        t = (wx * pk[3, i] + wy * pk[4, i] + wz * pk[5, i]) * pk[6, i]
-        t = min(max(t, 0.0), 1.0)
-        ex = wx - t * pk[3, i]
-        ey = wy - t * pk[4, i]
-        ez = wz - t * pk[5, i]
-        d = math.sqrt(ex * ex + ey * ey + ez * ez) - pk[7, i]
-        v = _cos_quarter(min(max(d, 0.0), d_th) * scale)
+    scale2 = (0.5 * math.pi / d_th) ** 2
+    return np.array([c * scale2**i for i, c in enumerate(_COS_C)])
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _phi_sum(px, py, pz, ax, ay, az, vx, vy, vz, inv, r, d_th, k0, k1, k2, k3, k4, k5, k6, k7,
+             buf):  # fmt: skip
+    """``Σ_j Φ(d_j)`` over the (padded) samples ``p_j`` against one human capsule.
+
+    Two branch-free loops (distances, then Φ) that LLVM vectorises; the
+    split keeps the slow square roots and the polynomial in separate
+    pipelines. ``k0..k7`` are :func:`phi_coefficients`; the polynomial is
+    evaluated at ``min(d², d_th²)`` (so it stays finite for far samples) and
+    replaced by 0 (``d >= d_th``) or 2 (``d < 0``) with selects. Every
+    input is finite (checked at the API edge), so the fastmath
+    no-NaN/no-inf assumptions hold.
+    """
+    n = px.shape[0]
+    d_th2 = d_th * d_th
+    for j in range(n):
+        wx = px[j] - ax
+        wy = py[j] - ay
+        wz = pz[j] - az
+        t = min(max((wx * vx + wy * vy + wz * vz) * inv, 0.0), 1.0)
+        ex = wx - t * vx
+        ey = wy - t * vy
+        ez = wz - t * vz
+        buf[j] = math.sqrt(ex * ex + ey * ey + ez * ez) - r
+    acc = 0.0
+    for j in range(n):
+        d = buf[j]
+        x2 = min(d * d, d_th2)
+        v = k0 + x2 * (k1 + x2 * (k2 + x2 * (k3 + x2 * (k4 + x2 * (
+            k5 + x2 * (k6 + x2 * k7))))))  # fmt: skip
         v = v if d < d_th else 0.0
         v = PHI_OVERLAP if d < 0.0 else v
-        pk[8, i] += v
-
-
-@njit(cache=True, fastmath=_FAST)
-def _weighted_sum(pk, m):
-    """``Σ_i pk[9, i] * pk[8, i]`` (weights times accumulators of the packed pairs)."""
-    acc = 0.0
-    for i in range(m):
-        acc += pk[9, i] * pk[8, i]
+        acc += v
     return acc
 
 
-@njit(cache=True, error_model="numpy")
-def _one_config(caps, bi, rrad, pattern, hd, w, hc, hrad, d_th, s_lo, s_hi, broad, out,
-                pk, stp, sx, sy, sz, limit):  # fmt: skip
-    """Risk of config ``bi`` for steps ``s_lo <= s < s_hi`` into ``out[bi]``.
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _link_phi(px, py, pz, hs, kk, ss, m, w, d_th, kc, buf, out, bi, run, lim_exit):
+    """Add the ``m`` surviving (capsule ``kk``, step ``ss``) pairs of one link into ``out[bi]``.
 
-    Stops after the first link at which the running total reaches ``limit``
-    (every term is >= 0, so the partial sum already proves ``U >= limit``);
-    ``limit = inf`` computes the full sum. Returns the (partial) total.
+    Returns the running total and whether it reached ``lim_exit``.
+    """
+    k0, k1, k2, k3, k4, k5, k6, k7 = kc[0], kc[1], kc[2], kc[3], kc[4], kc[5], kc[6], kc[7]
+    for t in range(m):
+        k = kk[t]
+        s = ss[t]
+        acc = _phi_sum(px, py, pz, hs[k, _AX, s], hs[k, _AY, s], hs[k, _AZ, s],
+                       hs[k, _VX, s], hs[k, _VY, s], hs[k, _VZ, s], hs[k, _INV, s],
+                       hs[k, _R, s], d_th, k0, k1, k2, k3, k4, k5, k6, k7, buf)  # fmt: skip
+        v = w[s] * acc
+        out[bi, s] += v
+        run += v
+        if run >= lim_exit:
+            return run, True
+    return run, False
+
+
+@njit(cache=True, error_model="numpy")
+def _one_config(caps, bi, rrad, pattern, hs, hk, w, d_th, kc, s_lo, s_hi, broad, lim_exit, out,
+                kl, kk, ss, px, py, pz, buf):  # fmt: skip
+    """Risk of config ``bi`` for steps ``s_lo <= s < s_hi``, added into ``out[bi]``.
+
+    Returns ``(run, early)``: the running total ``Σ_s out[bi, s]`` (summed
+    pair by pair) and whether it stopped because ``run >= lim_exit`` (every
+    term is >= 0, so the partial sum already proves the total is at least
+    that).
     """
     n_l = caps.shape[1]
-    n_k = hd.shape[1]
-    n_p = pattern.shape[0]
-    scale = 0.5 * math.pi / d_th
+    n_k = hs.shape[0]
+    run = 0.0
     for li in range(n_l):
         ax, ay, az = caps[bi, li, 0, 0], caps[bi, li, 0, 1], caps[bi, li, 0, 2]
-        bx, by, bz = caps[bi, li, 1, 0], caps[bi, li, 1, 1], caps[bi, li, 1, 2]
-        lx, ly, lz = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
-        dx, dy, dz = bx - ax, by - ay, bz - az
-        lr = 0.5 * math.sqrt(dx * dx + dy * dy + dz * dz) + rrad[li]
+        dx = caps[bi, li, 1, 0] - ax
+        dy = caps[bi, li, 1, 1] - ay
+        dz = caps[bi, li, 1, 2] - az
+        lx, ly, lz = ax + 0.5 * dx, ay + 0.5 * dy, az + 0.5 * dz
+        rl = rrad[li]
+        la = dx * dx + dy * dy + dz * dz
+        inv_a = 1.0 / la if la > SEG_EPS_M2 else 0.0
+        lr = 0.5 * math.sqrt(la) + rl
         m = 0
-        for k in range(n_k):
-            if broad:  # link vs the capsule's bounding sphere over the horizon
-                gx, gy, gz = lx - hc[k, 0], ly - hc[k, 1], lz - hc[k, 2]
-                lim = lr + hrad[k] + d_th
+        if broad:
+            nk = 0
+            for k in range(n_k):  # horizon sphere, then swept capsule
+                gx, gy, gz = lx - hk[_HCX, k], ly - hk[_HCY, k], lz - hk[_HCZ, k]
+                lim = lr + hk[_HRT, k]
                 if gx * gx + gy * gy + gz * gz > lim * lim:
                     continue
-                lim = rrad[li] + hrad[k] + d_th
-                if _point_seg_d2(hc[k, 0], hc[k, 1], hc[k, 2], ax, ay, az, dx, dy, dz) > lim * lim:
+                lim = lr + hk[_WRT, k]
+                d2 = _point_seg_d2(lx, ly, lz, hk[_WAX, k], hk[_WAY, k], hk[_WAZ, k],
+                                   hk[_WVX, k], hk[_WVY, k], hk[_WVZ, k], hk[_WINV, k])  # fmt: skip
+                if d2 > lim * lim:
                     continue
-            for s in range(s_lo, s_hi):
-                if broad:  # ... then vs its sphere at step s, then exactly
-                    gx, gy, gz = lx - hd[s, k, 8], ly - hd[s, k, 9], lz - hd[s, k, 10]
-                    lim = lr + hd[s, k, 11] + d_th
-                    if gx * gx + gy * gy + gz * gz > lim * lim:
+                kl[nk] = k
+                nk += 1
+            for ik in range(nk):
+                k = kl[ik]
+                for s in range(s_lo, s_hi):
+                    # link axis vs the capsule's sphere at step s (centre on its axis)
+                    g2 = _point_seg_d2(hs[k, _SCX, s], hs[k, _SCY, s], hs[k, _SCZ, s],
+                                       ax, ay, az, dx, dy, dz, inv_a)  # fmt: skip
+                    lim = rl + hs[k, _SRT, s]
+                    if g2 > lim * lim:
                         continue
-                    lim = rrad[li] + hd[s, k, 7] + d_th
-                    h = hd[s, k]
-                    d2 = _seg_seg_d2(ax, ay, az, dx, dy, dz, h[0], h[1], h[2], h[3], h[4], h[5])
-                    if d2 > lim * lim:
-                        continue
-                for c in range(8):
-                    pk[c, m] = hd[s, k, c]
-                pk[8, m] = 0.0
-                stp[m] = s
-                m += 1
+                    lim = rl + hs[k, _RT, s]
+                    if g2 > lim * lim:  # the centre alone does not prove it: exact test
+                        d2 = _seg_seg_d2(ax, ay, az, dx, dy, dz, inv_a,
+                                         hs[k, _AX, s], hs[k, _AY, s], hs[k, _AZ, s],
+                                         hs[k, _VX, s], hs[k, _VY, s], hs[k, _VZ, s],
+                                         hs[k, _INV, s])  # fmt: skip
+                        if d2 > lim * lim:
+                            continue
+                    kk[m] = k
+                    ss[m] = s
+                    m += 1
+        else:
+            for k in range(n_k):
+                for s in range(s_lo, s_hi):
+                    kk[m] = k
+                    ss[m] = s
+                    m += 1
         if m == 0:
             continue
-        _link_samples(caps, bi, li, rrad[li], pattern, sx, sy, sz)
-        early = False
-        if limit < np.inf:
-            done = 0.0
-            for s in range(s_lo, s_hi):
-                done += out[bi, s]
-            for i in range(m):
-                pk[9, i] = w[stp[i]]
-        for j in range(n_p):
-            _phi_pairs(sx[j], sy[j], sz[j], pk, m, d_th, scale)
-            if limit < np.inf and _weighted_sum(pk, m) + done >= limit:
-                early = True
-                break
-        for i in range(m):
-            out[bi, stp[i]] += w[stp[i]] * pk[8, i]
+        _link_samples(caps, bi, li, rl, pattern, px, py, pz)
+        run, early = _link_phi(px, py, pz, hs, kk, ss, m, w, d_th, kc, buf, out, bi, run,
+                               lim_exit)  # fmt: skip
         if early:
-            return limit
-    run = 0.0
-    for s in range(s_lo, s_hi):
-        run += out[bi, s]
-    return run
+            return run, True
+    return run, False
+
+
+@njit(cache=True, inline="always")
+def _scratch(n_k, n_s, n_pp, n_p):
+    kl = np.empty(n_k, dtype=np.int64)
+    kk = np.empty(n_s * n_k, dtype=np.int64)
+    ss = np.empty(n_s * n_k, dtype=np.int64)
+    px = np.full(n_pp, _FAR_M)
+    py = np.full(n_pp, _FAR_M)
+    pz = np.full(n_pp, _FAR_M)
+    buf = np.empty(n_pp)
+    return kl, kk, ss, px, py, pz, buf
 
 
 @njit(cache=True)
-def _kernel(caps, rrad, pattern, hd, w, hc, hrad, d_th, steps, broad, limit, out, tot):
-    """Fused broad phase + Φ sum over all configs (one thread).
-
-    ``hd`` is ``(S, K, 12)`` (see :func:`_human_arrays`). For each link, the
-    surviving (capsule, step) pairs are packed into contiguous scratch so
-    the inner loop over them is branch-free and SIMD-friendly.
-    """
-    n_s, n_k = hd.shape[0], hd.shape[1]
-    n_p = pattern.shape[0]
-    pk = np.empty((10, n_s * n_k))
-    stp = np.empty(n_s * n_k, dtype=np.int64)
-    sx, sy, sz = np.empty(n_p), np.empty(n_p), np.empty(n_p)
+def _kernel(caps, rrad, pattern, hs, hk, w, d_th, kc, steps, broad, lim_exit, n_pp, out, tot,
+            early):  # fmt: skip
+    """Serial kernel over all configurations (see :func:`_one_config`)."""
+    n_k, _, n_s = hs.shape
+    kl, kk, ss, px, py, pz, buf = _scratch(n_k, n_s, n_pp, pattern.shape[0])
     use_steps = steps.shape[0] > 0
     for bi in range(caps.shape[0]):
         s_lo, s_hi = 0, n_s
         if use_steps:
             s_lo = steps[bi]
             s_hi = s_lo + 1
-        tot[bi] = _one_config(caps, bi, rrad, pattern, hd, w, hc, hrad, d_th, s_lo, s_hi,
-                              broad, out, pk, stp, sx, sy, sz, limit)  # fmt: skip
+        tot[bi], early[bi] = _one_config(caps, bi, rrad, pattern, hs, hk, w, d_th, kc, s_lo,
+                                         s_hi, broad, lim_exit, out, kl, kk, ss, px, py, pz,
+                                         buf)  # fmt: skip
 
 
 @njit(cache=True, parallel=True)
-def _kernel_parallel(caps, rrad, pattern, hd, w, hc, hrad, d_th, steps, broad, limit, out, tot):
-    """:func:`_kernel` with configs split into chunks over numba threads.
+def _kernel_parallel(caps, rrad, pattern, hs, hk, w, d_th, kc, steps, broad, lim_exit, n_pp, out,
+                     tot, early):  # fmt: skip
+    """:func:`_kernel` with chunks of configurations spread over numba's threads.
 
-    Each config is computed by one thread in the same order as the serial
-    kernel, so the results are bit-identical whatever the thread count.
+    Each configuration is computed by one thread with the same code as the
+    serial kernel, so the results are bit-identical whatever the thread count.
     """
     n_b = caps.shape[0]
-    n_s, n_k = hd.shape[0], hd.shape[1]
-    n_p = pattern.shape[0]
+    n_k, _, n_s = hs.shape
     use_steps = steps.shape[0] > 0
     n_chunks = (n_b + _CHUNK - 1) // _CHUNK
     for ci in prange(n_chunks):
-        pk = np.empty((10, n_s * n_k))
-        stp = np.empty(n_s * n_k, dtype=np.int64)
-        sx, sy, sz = np.empty(n_p), np.empty(n_p), np.empty(n_p)
+        kl, kk, ss, px, py, pz, buf = _scratch(n_k, n_s, n_pp, pattern.shape[0])
         for bi in range(ci * _CHUNK, min(n_b, (ci + 1) * _CHUNK)):
             s_lo, s_hi = 0, n_s
             if use_steps:
                 s_lo = steps[bi]
                 s_hi = s_lo + 1
-            tot[bi] = _one_config(caps, bi, rrad, pattern, hd, w, hc, hrad, d_th, s_lo, s_hi,
-                                  broad, out, pk, stp, sx, sy, sz, limit)  # fmt: skip
-
-
-#: Batches below this size never use the parallel kernel (thread start-up dominates).
-PARALLEL_MIN_BATCH = 4 * _CHUNK
-
-
-def _run(parallel, *args):
-    n_b = args[0].shape[0]
-    if parallel and n_b >= PARALLEL_MIN_BATCH:
-        _kernel_parallel(*args)
-    else:
-        _kernel(*args)
-
-
-def _human_arrays(h):
-    """``(S, K, 12)`` packed human data for :func:`_kernel` (cached on ``h``)."""
-    cache = getattr(h, "_nb", None)
-    if cache is None:
-        hu = h.b - h.a
-        len2 = np.sum(hu * hu, axis=-1)
-        hinv = np.where(len2 > SEG_EPS_M2, 1.0 / np.where(len2 > SEG_EPS_M2, len2, 1.0), 0.0)
-        cache = np.ascontiguousarray(
-            np.concatenate(
-                [h.a, hu, hinv[..., None], h.r[..., None], h.sc, h.sr[..., None]], axis=-1
-            )
-        )
-        object.__setattr__(h, "_nb", cache)
-    return cache
+            tot[bi], early[bi] = _one_config(caps, bi, rrad, pattern, hs, hk, w, d_th, kc, s_lo,
+                                             s_hi, broad, lim_exit, out, kl, kk, ss, px, py, pz,
+                                             buf)  # fmt: skip
 
 
 _NO_STEPS = np.zeros(0, dtype=np.int64)
 
+# GNU OpenMP (numba's "omp" layer) deadlocks in a child forked after its
+# worker threads started, so such a child runs serially.
+_state = {"threads_used": False, "forked": False}
+
+
+def _mark_fork_child() -> None:
+    from numba.np.ufunc import parallel as _nb_parallel
+
+    started = _state["threads_used"] or bool(getattr(_nb_parallel, "_is_initialized", False))
+    _state["forked"] = _state["forked"] or started
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_mark_fork_child)
+
+
+def use_threads(parallel, n_b):
+    """Whether a batch of ``n_b`` configurations runs on numba's threads.
+
+    ``parallel``: True/None (auto) use threads for ``n_b >=``
+    :data:`PARALLEL_MIN_BATCH` when numba has more than one thread; False
+    never. Never in a process forked after threads were started.
+    """
+    if parallel is False or n_b < PARALLEL_MIN_BATCH or _state["forked"]:
+        return False
+    return numba.get_num_threads() > 1
+
+
+def evaluate(caps, rrad, pattern, h, d_th, steps=None, broad=True, parallel=False, limit=None):
+    """Run the kernel: ``(out (B, S), tot (B,), early (B,) bool)``.
+
+    ``out`` is the weighted per-step risk, ``tot`` its total summed pair by
+    pair (what :meth:`~hrc_ompl.risk.RiskField.total` returns). With a
+    ``limit``, a configuration stops as soon as its partial sum proves
+    ``U >= limit`` (``early[b]`` True, ``out[b]``/``tot[b]`` partial); for
+    the others ``tot >= limit`` decides.
+    """
+    d_th = float(d_th)
+    hs, hk, kc = prepare(h, d_th)
+    n_b = caps.shape[0]
+    out = np.zeros((n_b, hs.shape[2]))
+    tot = np.empty(n_b)
+    early = np.empty(n_b, dtype=np.bool_)
+    n_pp = -(-pattern.shape[0] // _PAD) * _PAD
+    if limit is None:
+        lim_exit = _NO_LIMIT
+    else:
+        lim_exit = float(limit) + _EXIT_MARGIN * max(abs(float(limit)), 1.0)
+        lim_exit = min(lim_exit, _NO_LIMIT)
+    st = _NO_STEPS if steps is None else steps
+    if use_threads(parallel, n_b):
+        _state["threads_used"] = True
+        fn = _kernel_parallel
+    else:
+        fn = _kernel
+    fn(caps, rrad, pattern, hs, hk, h.w, d_th, kc, st, bool(broad), lim_exit, n_pp, out, tot, early)
+    return out, tot, early
+
 
 def per_step(caps, rrad, pattern, h, d_th, steps=None, broad=True, parallel=False):
     """``(B, S)`` weighted per-step risk (see :func:`hrc_ompl.risk._numpy.per_step`)."""
-    hd = _human_arrays(h)
-    out = np.zeros((caps.shape[0], h.r.shape[0]))
-    tot = np.empty(caps.shape[0])
-    st = _NO_STEPS if steps is None else steps
-    _run(parallel, caps, rrad, pattern, hd, h.w, h.hc, h.hr, float(d_th), st, bool(broad),
-         np.inf, out, tot)  # fmt: skip
-    return out
+    return evaluate(caps, rrad, pattern, h, d_th, steps, broad, parallel)[0]
+
+
+def total(caps, rrad, pattern, h, d_th, broad=True, parallel=False):
+    """``(B,)`` total risk ``U`` (the per-step sums added pair by pair)."""
+    return evaluate(caps, rrad, pattern, h, d_th, None, broad, parallel)[1]
 
 
 def exceeds(caps, rrad, pattern, h, d_th, limit, broad=True, parallel=False):
-    """``(B,)`` bool ``U >= limit``, stopping each config once its partial sum gets there."""
-    hd = _human_arrays(h)
-    out = np.zeros((caps.shape[0], h.r.shape[0]))
-    tot = np.empty(caps.shape[0])
-    _run(parallel, caps, rrad, pattern, hd, h.w, h.hc, h.hr, float(d_th), _NO_STEPS,
-         bool(broad), float(limit), out, tot)  # fmt: skip
-    return tot >= limit
+    """``(B,)`` bool ``U >= limit`` (same decision as ``total(...) >= limit``), with early exit."""
+    _, tot, early = evaluate(caps, rrad, pattern, h, d_th, None, broad, parallel, limit)
+    return early | (tot >= limit)
 
 
 def clearance(caps, rrad, h, steps=None):

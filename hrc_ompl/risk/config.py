@@ -12,7 +12,7 @@ from hrc_ompl._checks import require_positive
 from hrc_ompl.errors import InputError
 
 #: Backends of :class:`~hrc_ompl.risk.RiskField`.
-BACKENDS = ("numba", "numpy", "torch", "reference")
+BACKENDS = ("numba", "numpy", "torch", "reference", "numba_v1")
 
 #: Φ inside a human capsule (d < 0), DESIGN.md.
 PHI_OVERLAP = 2.0
@@ -89,22 +89,31 @@ class RiskConfig:
         Points per ring (>= 1).
     k_sigma : float
         Robust inflation: capsule radii grow by ``k_sigma * spread`` (m).
-    backend : {"numba", "numpy", "torch", "reference"}
+    backend : {"numba", "numpy", "torch", "reference", "numba_v1"}
         ``numba`` (fused kernel, default, fastest on CPU), ``numpy``
         (vectorised), ``torch`` (CPU or GPU, see ``device``), ``reference``
-        (literal triple loop, for tests only). All agree to 1e-6.
+        (literal triple loop, for tests only), ``numba_v1`` (the first
+        fused kernel, kept as the benchmark baseline). All agree to 1e-6.
     broad_phase : bool
         Skip robot-link / human-capsule pairs that are provably farther
-        apart than ``d_th_m``: bounding spheres of each human capsule over
-        the whole horizon against each link's bounding sphere and axis, then
-        per step sphere-sphere and the exact capsule distance. Exact (a
-        skipped pair has Φ = 0 for every sample): results are identical with
-        it off. The numba and numpy backends use it; torch computes densely.
-    parallel : bool
-        Numba backend only: split large batches (>= 256 configurations) over
-        numba's threads. Results are bit-identical; off by default because
-        thread start-up costs milliseconds per call on a busy machine (on
-        this 2-core box it made small calls ~50x slower).
+        apart than ``d_th_m``: each human capsule's bounding sphere and swept
+        capsule over the whole horizon against each link's bounding sphere,
+        then per step the link's axis against the capsule's sphere and the
+        exact capsule-capsule distance (see :mod:`hrc_ompl.risk._numba`;
+        the numpy backend uses spheres only). Exact (a skipped pair has Φ = 0
+        for every sample): results are identical with it off. The numba and
+        numpy backends use it; torch computes densely.
+    parallel : bool or None
+        Numba backend only: run batches of at least
+        ``hrc_ompl.risk._numba.PARALLEL_MIN_BATCH`` (512) configurations on
+        numba's threads; smaller batches (a planner's 10-200) always run
+        serially, since waking threads costs more than they save. ``None``
+        (default) = on when numba has more than one thread; ``False`` = never
+        (choose it when other processes already keep every core busy, e.g.
+        one campaign worker per core: threads then only compete -- on the
+        shared 2-core box at load 4-6, two threads ran at 0.6-0.9x the wall
+        speed of one). Never in a process forked after the threads started
+        (GNU OpenMP cannot). Results are bit-identical either way.
     device : str, optional
         Torch device for ``backend="torch"`` (default: CUDA when available).
     dt_s : float
@@ -120,7 +129,7 @@ class RiskConfig:
     k_sigma: float = 2.0
     backend: str = "numba"
     broad_phase: bool = True
-    parallel: bool = False
+    parallel: bool | None = None
     device: str | None = None
     dt_s: float = 0.1
 
@@ -138,6 +147,8 @@ class RiskConfig:
             if not np.all(np.isfinite(w)) or np.any(w < 0):
                 raise InputError(f"weights must be finite and >= 0, got {self.weights!r}")
             object.__setattr__(self, "weights", tuple(float(x) for x in w))
+        if self.parallel is not None and not isinstance(self.parallel, (bool, np.bool_)):
+            raise InputError(f"parallel must be True, False or None (auto), got {self.parallel!r}")
         if self.backend not in BACKENDS:
             raise InputError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         for name in ("samples_per_capsule", "points_per_ring"):

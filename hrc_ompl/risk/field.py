@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -276,7 +277,16 @@ class RiskField:
 
     def robot_capsules(self, q: ArrayLike) -> NDArray[np.float64]:
         """``(B, L, 2, 3)`` robot capsules for ``q`` ``(B, 6)`` or ``(6,)``."""
-        qb, _ = as_batch(q, "q", 6)
+        if (
+            type(q) is np.ndarray
+            and q.dtype == np.float64
+            and q.ndim == 2
+            and q.shape[1] == 6
+            and math.isfinite(q.sum())
+        ):
+            qb = q  # already a finite (B, 6) float64 batch (the planner's hot path)
+        else:
+            qb, _ = as_batch(q, "q", 6)
         return self._check_caps(self.robot.capsules(qb))
 
     def _check_caps(self, caps: ArrayLike) -> NDArray[np.float64]:
@@ -284,8 +294,11 @@ class RiskField:
         n_l = self._rrad.size
         if c.ndim != 4 or c.shape[1:] != (n_l, 2, 3):
             raise InputError(f"robot capsules must have shape (B, {n_l}, 2, 3), got {c.shape}")
-        if not np.all(np.isfinite(c)):
-            raise InputError("robot capsules contain NaN/inf")
+        # a finite sum proves every entry finite (NaN/inf propagate): one pass, no temporary
+        if not math.isfinite(c.sum()):
+            if not np.all(np.isfinite(c)):
+                raise InputError("robot capsules contain NaN/inf")
+            raise InputError("robot capsules are too large to be metres (their sum overflows)")
         return np.ascontiguousarray(c)
 
     def _caps(self, q, capsules):
@@ -318,6 +331,19 @@ class RiskField:
                 cfg.broad_phase,
                 cfg.parallel,
             )
+        if cfg.backend == "numba_v1":
+            from hrc_ompl.risk import _numba, _numba_v1
+
+            return _numba_v1.per_step(
+                caps,
+                self._rrad,
+                self._pattern,
+                self._h,
+                cfg.d_th_m,
+                steps,
+                cfg.broad_phase,
+                _numba.use_threads(cfg.parallel, caps.shape[0]),
+            )
         if cfg.backend == "numpy":
             from hrc_ompl.risk import _numpy
 
@@ -347,8 +373,22 @@ class RiskField:
         return self._per_step(caps)
 
     def total(self, q: ArrayLike | None = None, *, capsules: ArrayLike | None = None):
-        """``U(q)`` ``(B,)``: the weighted sum over all steps; ``+inf`` if the person is unknown."""
-        return self.per_step(q, capsules=capsules).sum(axis=1)
+        """``U(q)`` ``(B,)``: the weighted sum over all steps; ``+inf`` if the person is unknown.
+
+        Equals ``per_step(q).sum(axis=1)`` up to rounding (the numba backend
+        adds the terms in pair order, ~1e-15 relative).
+        """
+        cfg = self.config
+        if cfg.backend != "numba":
+            return self.per_step(q, capsules=capsules).sum(axis=1)
+        caps = self._caps(q, capsules)
+        if self.unknown:
+            return np.full(caps.shape[0], np.inf)
+        from hrc_ompl.risk import _numba
+
+        return _numba.total(
+            caps, self._rrad, self._pattern, self._h, cfg.d_th_m, cfg.broad_phase, cfg.parallel
+        )
 
     def at_steps(
         self, q: ArrayLike | None, steps: ArrayLike, *, capsules: ArrayLike | None = None
@@ -373,20 +413,22 @@ class RiskField:
     ) -> NDArray[np.bool_]:
         """``(B,)`` bool: ``total(q) >= threshold`` (default τ), with early exit.
 
-        Every term of U is >= 0, so the numba kernel stops summing a
-        configuration as soon as its partial sum reaches the threshold: the
-        same decision as ``total(q) >= tau`` (up to rounding within ~1e-12
-        of τ), much cheaper when the person is close. True when the person
-        is unknown.
+        Every term of U is >= 0, so the numba kernels stop summing a
+        configuration as soon as its partial sum proves the threshold is
+        reached: much cheaper when the person is close. The decision is the
+        same as ``total(q) >= threshold`` (the numba kernel stops only once
+        the partial sum beats the threshold by a 1e-9 relative margin,
+        far above rounding, and otherwise compares the very sum
+        :meth:`total` returns). True when the person is unknown.
         """
         caps = self._caps(q, capsules)
         limit = self.tau if threshold is None else float(threshold)
         if self.unknown:
             return np.ones(caps.shape[0], dtype=bool)
-        if self.config.backend == "numba":
+        cfg = self.config
+        if cfg.backend == "numba":
             from hrc_ompl.risk import _numba
 
-            cfg = self.config
             return _numba.exceeds(
                 caps,
                 self._rrad,
@@ -396,6 +438,19 @@ class RiskField:
                 limit,
                 cfg.broad_phase,
                 cfg.parallel,
+            )
+        if cfg.backend == "numba_v1":
+            from hrc_ompl.risk import _numba, _numba_v1
+
+            return _numba_v1.exceeds(
+                caps,
+                self._rrad,
+                self._pattern,
+                self._h,
+                cfg.d_th_m,
+                limit,
+                cfg.broad_phase,
+                _numba.use_threads(cfg.parallel, caps.shape[0]),
             )
         return self._per_step(caps).sum(axis=1) >= limit
 
@@ -449,7 +504,7 @@ class RiskField:
         st = None if steps is None else self._steps(steps, n_b)
         if self.unknown:
             return np.full(n_b, -np.inf)
-        if self.config.backend == "numba":
+        if self.config.backend in ("numba", "numba_v1"):
             from hrc_ompl.risk import _numba
 
             return _numba.clearance(caps, self._rrad, self._h, st)

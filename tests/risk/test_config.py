@@ -51,6 +51,7 @@ def test_custom_weights_are_used_as_given():
         ({"points_per_ring": 0}, "points_per_ring"),
         ({"k_sigma": -1.0}, "k_sigma"),
         ({"weight_decay": 1.5}, "weight_decay"),
+        ({"parallel": "yes"}, "parallel"),
     ],
 )
 def test_validation(kwargs, match):
@@ -59,7 +60,7 @@ def test_validation(kwargs, match):
 
 
 def test_backends_listed():
-    assert set(BACKENDS) == {"numba", "numpy", "torch", "reference"}
+    assert set(BACKENDS) == {"numba", "numpy", "torch", "reference", "numba_v1"}
 
 
 @pytest.mark.parametrize(("n", "ppr"), [(14, 4), (6, 4), (8, 3), (26, 6)])

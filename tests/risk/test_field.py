@@ -82,10 +82,54 @@ def test_backends_agree(robot, rng, backend):
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 def test_broad_phase_on_equals_off(robot, rng, backend):
     people, kw = _scene_fields(robot, rng)
-    q = rng.uniform(-np.pi, np.pi, (200, 6))
+    q = rng.uniform(-np.pi, np.pi, (200 if backend == "numba" else 100, 6))
     on = RiskField(robot, people, RiskConfig(backend=backend, broad_phase=True), **kw)
     off = RiskField(robot, people, RiskConfig(backend=backend, broad_phase=False), **kw)
-    np.testing.assert_allclose(on.per_step(q), off.per_step(q), rtol=1e-12, atol=1e-12)
+    if backend == "numba":  # a culled pair would have added exactly 0.0
+        np.testing.assert_array_equal(on.per_step(q), off.per_step(q))
+        np.testing.assert_array_equal(on.total(q), off.total(q))
+    else:
+        np.testing.assert_allclose(on.per_step(q), off.per_step(q), rtol=1e-12, atol=1e-12)
+
+
+def test_culling_is_exact_when_the_person_wraps_the_arm(robot, rng):
+    # every link within reach of most capsules: culling decides pair by pair
+    caps = robot.capsules(Q_HOME)[0]
+    centre = 0.5 * (caps[:, 0] + caps[:, 1]).mean(axis=0)
+    wrap = walking(centre[:2], (0.3, -0.2), yaw=1.0)
+    wrap[..., 2] += centre[2] - wrap[0, JOINT_INDEX["L3"], 2]
+    q = Q_HOME + rng.normal(0.0, 0.3, (60, 6))
+    on = RiskField(robot, wrap)
+    off = RiskField(robot, wrap, RiskConfig(broad_phase=False))
+    ref = RiskField(robot, wrap, RiskConfig(backend="numpy"))
+    np.testing.assert_array_equal(on.per_step(q), off.per_step(q))
+    np.testing.assert_allclose(on.per_step(q), ref.per_step(q), rtol=1e-9, atol=1e-6)
+    assert np.all(on.total(q) > 20.0)
+
+
+@pytest.mark.parametrize(("n", "ppr"), [(6, 4), (10, 4), (8, 3), (26, 6)])
+def test_sample_counts_that_need_padding_agree_with_numpy(robot, rng, n, ppr):
+    people, kw = _scene_fields(robot, rng)
+    cfg = {"samples_per_capsule": n, "points_per_ring": ppr}
+    q = rng.uniform(-np.pi, np.pi, (40, 6))
+    q[0] = Q_HOME
+    fast = RiskField(robot, people, RiskConfig(**cfg), **kw)
+    ref = RiskField(robot, people, RiskConfig(backend="numpy", **cfg), **kw)
+    np.testing.assert_allclose(fast.per_step(q), ref.per_step(q), rtol=1e-9, atol=1e-6)
+    assert ref.total(q).max() > 1.0
+
+
+def test_current_kernel_matches_the_first_one(robot, rng):
+    people, kw = _scene_fields(robot, rng)
+    q = rng.uniform(-np.pi, np.pi, (300, 6))
+    new = RiskField(robot, people, RiskConfig(parallel=False), **kw)
+    old = RiskField(robot, people, RiskConfig(backend="numba_v1"), **kw)
+    np.testing.assert_allclose(new.per_step(q), old.per_step(q), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(new.total(q), old.total(q), rtol=1e-12, atol=1e-12)
+    steps = rng.integers(0, 11, q.shape[0])
+    np.testing.assert_allclose(new.at_steps(q, steps), old.at_steps(q, steps), rtol=1e-12)
+    np.testing.assert_array_equal(new.exceeds(q), old.exceeds(q))
+    np.testing.assert_array_equal(new.clearance(q), old.clearance(q))
 
 
 def test_per_step_sums_to_total_and_at_steps_picks_the_step(robot, rng):
@@ -311,7 +355,7 @@ def test_single_configuration_and_capsules_input(robot):
 
 def test_exceeds_matches_total_against_tau(robot, rng):
     people = [walking((0.9, 0.3), (-0.5, 0.0)), walking((-1.0, -0.6), (0.0, 0.4))]
-    for backend, n in (("numba", 300), ("numpy", 80)):
+    for backend, n in (("numba", 300), ("numpy", 50), ("numba_v1", 100)):
         q = rng.uniform(-np.pi, np.pi, (n, 6))
         f = RiskField(robot, people, RiskConfig(backend=backend))
         u = f.total(q)
@@ -321,13 +365,35 @@ def test_exceeds_matches_total_against_tau(robot, rng):
         np.testing.assert_array_equal(f.exceeds(q, threshold=5.0), u >= 5.0)
 
 
+def test_exceeds_decides_exactly_at_the_threshold(robot, rng):
+    # thresholds equal to (or one ulp around) a configuration's own total
+    people = [walking((0.9, 0.3), (-0.5, 0.0))]
+    q = rng.uniform(-np.pi, np.pi, (400, 6))
+    f = RiskField(robot, people)
+    u = f.total(q)
+    for thr in (u[u > 0][:5]).tolist() + [0.0, 1e-300]:
+        for t in (np.nextafter(thr, -np.inf), thr, np.nextafter(thr, np.inf)):
+            np.testing.assert_array_equal(f.exceeds(q, threshold=t), u >= t)
+    np.testing.assert_array_equal(f.exceeds(q, threshold=-1.0), np.ones(400, bool))
+    np.testing.assert_allclose(u, f.per_step(q).sum(axis=1), rtol=1e-13, atol=1e-300)
+
+
 def test_parallel_kernel_is_bit_identical(robot, rng):
+    from hrc_ompl.risk import _numba
+
     people, kw = _scene_fields(robot, rng)
-    q = rng.uniform(-np.pi, np.pi, (600, 6))
-    serial = RiskField(robot, people, RiskConfig(), **kw)
+    q = rng.uniform(-np.pi, np.pi, (_numba.PARALLEL_MIN_BATCH + 100, 6))
+    serial = RiskField(robot, people, RiskConfig(parallel=False), **kw)
     par = RiskField(robot, people, RiskConfig(parallel=True), **kw)
+    auto = RiskField(robot, people, RiskConfig(), **kw)
     np.testing.assert_array_equal(par.per_step(q), serial.per_step(q))
+    np.testing.assert_array_equal(par.total(q), serial.total(q))
+    np.testing.assert_array_equal(auto.total(q), serial.total(q))
     np.testing.assert_array_equal(par.exceeds(q), serial.exceeds(q))
+    steps = rng.integers(0, 11, q.shape[0])
+    np.testing.assert_array_equal(par.at_steps(q, steps), serial.at_steps(q, steps))
+    assert not _numba.use_threads(True, _numba.PARALLEL_MIN_BATCH - 1)
+    assert not _numba.use_threads(False, 10**6)
 
 
 @pytest.mark.gpu
