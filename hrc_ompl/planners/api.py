@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 from hrc_ompl._checks import as_float_array, require_positive
 from hrc_ompl.errors import InputError
 from hrc_ompl.planners.config import ARRTstarConfig, PlanResult, PlanStatus
-from hrc_ompl.planners.core import CoreResult, plan_arrtstar
+from hrc_ompl.planners.core import CoreResult, plan_arrtstar, tree_edges
 from hrc_ompl.spaces import ompl_logging
 from hrc_ompl.spaces.joint_space import path_length, unwrap_path
 from hrc_ompl.validity.core import EdgeResolution, StateEvaluator
@@ -58,6 +58,7 @@ def to_plan_result(
     planner: str,
 ) -> PlanResult:
     """Turn a :class:`CoreResult` (wrapped path) into a :class:`PlanResult` (executable path)."""
+    edges = tree_edges(core.trees, len(start)) if planner == "arrtstar" else None
     if core.status is not PlanStatus.EXACT_SOLUTION or core.path is None:
         return PlanResult(
             core.status,
@@ -67,6 +68,7 @@ def to_plan_result(
             nodes_explored=core.nodes_explored,
             nodes_used=core.nodes_used,
             planner=planner,
+            tree_edges=edges,
         )
     per = _periodic(robot)
     path, ok = unwrap_path(core.path, per, start=start, lower=robot.lower, upper=robot.upper)
@@ -82,6 +84,7 @@ def to_plan_result(
             nodes_used=core.nodes_used,
             within_limits=False,
             planner=planner,
+            tree_edges=edges,
         )
     if np.any(np.abs(offset) > 1e-9):
         reason = "goal reached modulo 2π (a joint crossed the ±π seam)"
@@ -97,6 +100,7 @@ def to_plan_result(
         goal_offset_rad=offset,
         within_limits=True,
         planner=planner,
+        tree_edges=edges,
     )
 
 
@@ -128,8 +132,14 @@ def plan_joint_path(
         Wall-clock cap (s).
     seed : int, optional
         Seed of A-RRT*'s generator; overrides ``config.seed`` (same seed,
-        same path, unless the time limit cuts the search). Not used by
-        ``"rrtconnect"`` (OMPL's RNG is process-global).
+        same path, unless the time limit cuts the search). **Ignored by
+        ``"rrtconnect"``**: OMPL's RNG is process-global and
+        ``ompl.util.RNG.setSeed`` only takes effect before the first OMPL
+        random number of the process (any sampler, planner, or even
+        ``RNG.getSeed()``); later calls only log "Random number generation
+        already started". For repeatable RRTConnect runs call
+        ``ompl.util.RNG.setSeed(s)`` once at process start, before building
+        any OMPL object, and plan single-threaded in a fixed order.
     planner : {"arrtstar", "rrtconnect"}
         A-RRT* (batched, numpy) or OMPL's RRTConnect through the same
         validity checker and batched motion validator (for comparison).
@@ -207,8 +217,9 @@ def _plan_rrtconnect(qs, qg, field, checker, cfg, time_limit_s, seed, t0) -> Pla
     from hrc_ompl.spaces import make_ur16e_space
     from hrc_ompl.validity import ApfValidityChecker, BatchedMotionValidator
 
-    # OMPL's RNG is process-global and seeded once: ``seed`` cannot make
-    # RRTConnect repeatable after the first OMPL sampler exists, so it is unused.
+    # OMPL's RNG is process-global and seeded once (RNG.setSeed is a no-op
+    # with an error log after the first OMPL random number): ``seed`` cannot
+    # make RRTConnect repeatable here, so it is deliberately ignored.
     del seed
     robot = checker.robot
     space = make_ur16e_space(robot)

@@ -32,7 +32,10 @@ class ARRTstarConfig:
     ----------
     range_rad : float
         Steering step Δ (rad, Euclidean over the joints): a tree grows at
-        most this far toward a sample per iteration.
+        most this far toward a sample per iteration. 1.2 (was 0.6): on
+        ``hrc-ompl bench planners`` the detours around a person beside the
+        base need about half the iterations (p95 planning time about 2.5x
+        lower) for paths about 3 % longer.
     goal_bias : float
         Probability that a sample is exactly the other tree's root (10 %).
     gaussian_sigma_rad : float
@@ -115,7 +118,7 @@ class ARRTstarConfig:
         inside OMPL, from fresh entropy otherwise).
     """
 
-    range_rad: float = 0.6
+    range_rad: float = 1.2
     goal_bias: float = 0.1
     gaussian_sigma_rad: float = 0.7
     gaussian_fraction: float = 0.5
@@ -218,6 +221,12 @@ class PlanResult:
         The unwrapped path stays inside the URDF joint limits.
     planner : str
         Which planner produced it.
+    tree_edges : (E, 2, 6) ndarray or None
+        A-RRT*'s search trees (both, of the last attempt) as parent → child
+        edges in joint space (rad, wrapped to [-π, π) on periodic joints;
+        forward kinematics of the two ends gives the drawn segment). Empty
+        ``(0, 2, 6)`` when the direct motion was admissible (no tree grown);
+        None for OMPL planners.
     """
 
     status: PlanStatus
@@ -231,6 +240,7 @@ class PlanResult:
     goal_offset_rad: NDArray[np.float64] | None = None
     within_limits: bool = True
     planner: str = "arrtstar"
+    tree_edges: NDArray[np.float64] | None = None
 
     @property
     def ok(self) -> bool:

@@ -70,7 +70,7 @@ from hrc_ompl.validity.core import (
     is_admissible_path,
 )
 
-__all__ = ["CoreResult", "TreeData", "kernel_threads", "plan_arrtstar"]
+__all__ = ["CoreResult", "TreeData", "kernel_threads", "plan_arrtstar", "tree_edges"]
 
 logger = logging.getLogger(__name__)
 
@@ -84,6 +84,22 @@ class TreeData:
     q: NDArray[np.float64]
     parent: NDArray[np.int64]
     is_start: bool
+
+
+def tree_edges(trees: list[TreeData], dim: int = 6) -> NDArray[np.float64]:
+    """Parent → child edges of ``trees`` as one ``(E, 2, dim)`` array (rad, wrapped).
+
+    ``E = Σ (n_t - 1)`` (every non-root node has one parent); an empty list
+    gives ``(0, 2, dim)``.
+    """
+    parts = []
+    for t in trees:
+        child = np.flatnonzero(t.parent >= 0)
+        if len(child):
+            parts.append(np.stack([t.q[t.parent[child]], t.q[child]], axis=1))
+    if not parts:
+        return np.empty((0, 2, dim))
+    return np.concatenate(parts, axis=0)
 
 
 @dataclass
@@ -203,6 +219,8 @@ def _edge_cost(u0: float, risk: NDArray, length: float, lam: float) -> float:
 
 
 _BIG = 1 << 40
+#: Shortcuts saving less than this fraction of the path length are not checked.
+_MIN_SAVED = 1e-3
 
 
 class _Planner:
@@ -572,17 +590,22 @@ class _Planner:
         inner = vidx[1:-1]
         if len(inner) == 0:
             return sorted(pairs)
+        if len(pairs) >= cfg.shortcut_candidates:
+            return sorted(pairs)
         known = np.flatnonzero(~np.isnan(drisk))  # shortcut ends need a known risk
-        tries = 0
-        while len(pairs) < cfg.shortcut_candidates and tries < 8 * cfg.shortcut_candidates:
-            tries += 1
-            s = np.sort(rng.random(2)) * arc[-1]
-            a, b = (int(min(x, m - 1)) for x in np.searchsorted(arc, s))
-            a = int(known[max(0, np.searchsorted(known, a, side="right") - 1)])
-            b = int(known[min(len(known) - 1, np.searchsorted(known, b))])
-            k = np.searchsorted(inner, a, side="right")
-            if b - a >= 2 and k < len(inner) and inner[k] < b:
-                pairs.add((a, b))
+        # all 8 x candidates tries drawn at once, taken in draw order
+        n_try = 8 * cfg.shortcut_candidates
+        s = np.sort(rng.random((n_try, 2)), axis=1) * arc[-1]
+        ab = np.minimum(np.searchsorted(arc, s), m - 1)
+        a = known[np.maximum(0, np.searchsorted(known, ab[:, 0], side="right") - 1)]
+        b = known[np.minimum(len(known) - 1, np.searchsorted(known, ab[:, 1]))]
+        k = np.searchsorted(inner, a, side="right")
+        ok = (b - a >= 2) & (k < len(inner))
+        ok &= inner[np.minimum(k, len(inner) - 1)] < b
+        for x, y in zip(a[ok].tolist(), b[ok].tolist(), strict=True):
+            if len(pairs) >= cfg.shortcut_candidates:
+                break
+            pairs.add((x, y))
         return sorted(pairs)
 
     def smooth(self, dense: NDArray, drisk: NDArray, vertex: NDArray):
@@ -605,6 +628,17 @@ class _Planner:
                 continue
             ia = np.array([p[0] for p in pairs])
             ib = np.array([p[1] for p in pairs])
+            # drop, before checking, the shortcuts that would be rejected anyway:
+            # too little saved, or a joint's winding changed (unwrapped path)
+            d_ab = _diff(dense[ia], dense[ib], per)
+            keep = (arc[ib] - arc[ia]) - np.linalg.norm(d_ab, axis=1) > _MIN_SAVED * arc[-1]
+            if self.limits is not None:
+                keep &= np.all(np.isclose(wd[ia] + d_ab, wd[ib], atol=1e-9), axis=1)
+            if not keep.any():
+                idle += 1
+                continue
+            pairs = [p for p, k in zip(pairs, keep.tolist(), strict=True) if k]
+            ia, ib = ia[keep], ib[keep]
             u0 = drisk[ia]
             last = len(dense) - 1
             m_a = [self.m_start if a == 0 else self.margin for a, _ in pairs]

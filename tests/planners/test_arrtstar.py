@@ -83,6 +83,15 @@ def test_plans_around_the_person(world):
     assert res.nodes_explored >= res.nodes_used >= 3
     assert res.cost >= res.length_rad > 0
     assert res.planning_time_s < 1.0
+    # the trees, as parent -> child joint-space edges (for the Rerun log)
+    e = res.tree_edges
+    assert e is not None
+    assert e.shape[1:] == (2, 6)
+    assert len(e) >= res.nodes_used - 2, "every tree node but the roots has one edge"
+    assert np.all(np.abs(e) <= math.pi + 1e-9), "wrapped joint values"
+    ends = {tuple(np.round(x, 9)) for x in e.reshape(-1, 6)}
+    roots = {tuple(np.round(x, 9)) for x in (PICK, PLACE)}
+    assert roots & ends, "a tree grows from the start or the goal"
 
 
 def test_fixed_seed_is_deterministic(world):
@@ -166,6 +175,7 @@ def test_rrtconnect_through_the_same_checker(world):
     res = plan_joint_path(PICK, PLACE, far, checker, time_limit_s=1.0, seed=0, planner="rrtconnect")
     assert res.ok
     assert res.planner == "rrtconnect"
+    assert res.tree_edges is None
     np.testing.assert_array_equal(res.path[0], PICK)
 
 
