@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	$(BIN)/hrc-ompl bench all
+	for s in kernels risk planners perception forecast twin; do $(BIN)/hrc-ompl bench $$s || exit 1; done
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

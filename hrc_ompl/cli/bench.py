@@ -16,7 +16,14 @@ import importlib
 import json
 
 #: suite name -> module implementing it. Add yours here.
-SUITES: dict[str, str] = {}
+SUITES: dict[str, str] = {
+    "kernels": "hrc_ompl.bench.kernels",
+    "forecast": "hrc_ompl.bench.forecast",
+    "twin": "hrc_ompl.bench.twin",
+    "risk": "hrc_ompl.bench.risk",
+    "perception": "hrc_ompl.bench.perception",
+    "planners": "hrc_ompl.bench.planners",
+}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
