@@ -20,6 +20,10 @@ from hrc_ompl.errors import HrcOmplError
 #: Command modules, in the order ``--help`` lists them. Add yours here.
 COMMAND_MODULES: tuple[str, ...] = (
     "hrc_ompl.cli.bench",
+    "hrc_ompl.cli.train",
+    "hrc_ompl.cli.eval_forecast",
+    "hrc_ompl.cli.demo",
+    "hrc_ompl.cli.scenarios",
 )
 
 
