@@ -455,6 +455,8 @@ class ExecutionMonitor:
         self.frames: list[tuple[float, Any, Any, Any]] = []
         #: (t_commit, path (N,6), kind) of every committed detour/resume/rejoin
         self.committed_paths: list[tuple[float, NDArray, str]] = []
+        #: (t_plan_started, tree edges (E, 2, 6) joint space) of every A-RRT* call, for Rerun
+        self.plan_trees: list[tuple[float, NDArray]] = []
         self._started = False
 
     # ------------------------------------------------------------------ setup
@@ -1598,6 +1600,9 @@ class ExecutionMonitor:
                 seed=cfg.seed + self._planner_calls,
             )
             out = _normalise_plan(raw)
+            edges = getattr(raw, "tree_edges", None)
+            if edges is not None and len(edges):
+                self.plan_trees.append((t, np.asarray(edges)))
             # Hook for injected faults: a result may say how long it "took" in sim time.
             forced = float(getattr(raw, "simulated_time_s", 0.0) or 0.0)
         except Exception as exc:  # a crashing planner is a planner failure: hold and retry

@@ -97,6 +97,7 @@ class FakeResult:
     planning_time_s: float = 0.0
     nodes_explored: int = 0
     nodes_used: int = 0
+    tree_edges: np.ndarray | None = None  # (E, 2, 6), as PlanResult carries A-RRT*'s trees
 
 
 class DetourPlanner:
@@ -121,7 +122,8 @@ class DetourPlanner:
                 [np.linspace(a, b, 50) for a, b in zip(path[:-1], path[1:], strict=True)]
             )
             if np.all(field.total(dense) < 0.8 * field.tau):  # the release threshold
-                return FakeResult("exact", "ok", path, 0.001, 120, 4)
+                tree = np.stack([path[:-1], path[1:]], axis=1)  # the path as a 3-edge "tree"
+                return FakeResult("exact", "ok", path, 0.001, 120, 4, tree)
         return FakeResult("approximate", "no detour", None, 0.001, 200, 0)
 
 
