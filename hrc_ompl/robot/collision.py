@@ -328,7 +328,8 @@ class CollisionChecker:
         own = tuple((self.capsule_names[i], self.capsule_names[j]) for i, j in self.self_pairs)
         return env + own
 
-    def _caps(self, q: ArrayLike) -> NDArray[np.float64]:
+    def _as_q_batch(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Validate joint positions and return them as a (B, n) batch."""
         q, _ = as_batch(q, "q", self.robot.dof)
         return q
 
@@ -345,7 +346,7 @@ class CollisionChecker:
         (B,) bool ndarray
             True where some checked pair overlaps (signed distance ≤ 0).
         """
-        q = self._caps(q)
+        q = self._as_q_batch(q)
         if self.backend == "fcl":
             return self._fcl_query(q, distance=False) <= 0.0
         out = np.empty(len(q), dtype=np.bool_)
@@ -376,7 +377,7 @@ class CollisionChecker:
             Metres; ≤ 0 in collision (the overlap depth, as each backend
             measures it); ``inf`` when nothing is checked.
         """
-        q = self._caps(q)
+        q = self._as_q_batch(q)
         if self.backend == "fcl":
             return self._fcl_query(q, distance=True)
         out = np.empty(len(q))
@@ -394,7 +395,7 @@ class CollisionChecker:
 
     def pair_distances(self, q: ArrayLike) -> NDArray[np.float64]:
         """Signed distance of every checked pair, ``(B, P)`` (columns: :attr:`pair_names`)."""
-        q = self._caps(q)
+        q = self._as_q_batch(q)
         if self.backend == "fcl":
             return self._fcl_query(q, distance=True, per_pair=True)
         out = np.empty((len(q), len(self.env_pairs) + len(self.self_pairs)))
@@ -445,7 +446,7 @@ class CollisionChecker:
         URDF (FCL capsules lie along their local z, like URDF capsules). The
         returned objects are reused (moved) by later calls.
         """
-        q = self._caps(q)
+        q = self._as_q_batch(q)
         if len(q) != 1:
             raise InputError(f"q must be one configuration, got {len(q)}")
         import fcl
