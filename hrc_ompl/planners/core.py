@@ -639,6 +639,7 @@ class _Planner:
                 continue
             pairs = [p for p, k in zip(pairs, keep.tolist(), strict=True) if k]
             ia, ib = ia[keep], ib[keep]
+            saved_all = (arc[ib] - arc[ia]) - np.linalg.norm(d_ab[keep], axis=1)
             u0 = drisk[ia]
             last = len(dense) - 1
             m_a = [self.m_start if a == 0 else self.margin for a, _ in pairs]
@@ -648,19 +649,20 @@ class _Planner:
             rise = drisk[ib] >= self.tau_p
             chk = self._check(dense[ia], dense[ib], u0, margin, rise=rise, complete_only=True)
             good = []
+            # a path whose known risks all stay below tau_p obeys the ramp rule trivially
+            path_low = not bool(np.nanmax(drisk) >= self.tau_p)
             for k, (a, b) in enumerate(pairs):
                 if not chk.complete(k):
                     continue
-                saved = (arc[b] - arc[a]) - float(np.linalg.norm(_diff(dense[a], dense[b], per)))
+                saved = float(saved_all[k])  # (winding was checked before: keep)
                 if saved <= 1e-6:
-                    continue
-                if self.limits is not None and not np.allclose(
-                    wd[a] + _diff(dense[a], dense[b], per), wd[b], atol=1e-9
-                ):
                     continue
                 p, _, r = chk.slice(k)
                 # the ramps are a property of the whole path: check it with the shortcut
                 # (on the points whose risk is known; the rest is checked at the end)
+                if path_low and not bool(np.nanmax(r, initial=-np.inf) >= self.tau_p):
+                    good.append((saved, a, b, p, r))
+                    continue
                 seq = np.concatenate([drisk[: a + 1], r[:-1], drisk[b:]])
                 if is_admissible_path(seq[~np.isnan(seq)], self.tau_p):
                     good.append((saved, a, b, p, r))

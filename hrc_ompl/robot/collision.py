@@ -349,9 +349,22 @@ class CollisionChecker:
         q = self._as_q_batch(q)
         if self.backend == "fcl":
             return self._fcl_query(q, distance=False) <= 0.0
-        out = np.empty(len(q), dtype=np.bool_)
+        return self.in_collision_capsules(self.robot.capsules(q))
+
+    def in_collision_capsules(self, caps: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """:meth:`in_collision` of capsules already computed by ``robot.capsules(q)``.
+
+        For callers that check the same configurations for collision and
+        risk (one FK pass for both): ``caps`` ``(B, L, 2, 3)`` float64,
+        C-contiguous, world frame (m), as :meth:`UR16e.capsules` returns it;
+        it is not validated. Numba backend only (the FCL reference needs
+        ``q``: it raises ``InputError``).
+        """
+        if self.backend != "numba":
+            raise InputError("in_collision_capsules needs the numba backend; call in_collision(q)")
+        out = np.empty(len(caps), dtype=np.bool_)
         self._ck.any_collision(
-            self.robot.capsules(q),
+            caps,
             self.radii,
             self._box_R,
             self._box_c,

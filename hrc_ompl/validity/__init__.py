@@ -16,9 +16,11 @@ from hrc_ompl.validity.core import (
     StateEvaluator,
     admissible_prefix,
     check_segments,
+    check_segments_reference,
     is_admissible_path,
     lever_arms,
     segment_points,
+    segment_points_reference,
 )
 from hrc_ompl.validity.ompl_adapters import ApfValidityChecker, BatchedMotionValidator
 from hrc_ompl.validity.verify import PathCheck, densify_path, verify_path
@@ -32,9 +34,11 @@ __all__ = [
     "StateEvaluator",
     "admissible_prefix",
     "check_segments",
+    "check_segments_reference",
     "densify_path",
     "is_admissible_path",
     "lever_arms",
     "segment_points",
+    "segment_points_reference",
     "verify_path",
 ]

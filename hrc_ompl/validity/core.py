@@ -63,6 +63,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hrc_ompl._checks import as_batch, require_positive
 from hrc_ompl.errors import InputError
+from hrc_ompl.validity import _segment_kernels as _sk
 
 __all__ = [
     "EdgeResolution",
@@ -70,9 +71,11 @@ __all__ = [
     "StateEvaluator",
     "admissible_prefix",
     "check_segments",
+    "check_segments_reference",
     "is_admissible_path",
     "lever_arms",
     "segment_points",
+    "segment_points_reference",
 ]
 
 logger = logging.getLogger(__name__)
@@ -267,12 +270,53 @@ class StateEvaluator:
         self.set_field(field)
         self.n_states = 0
         self.n_calls = 0
+        _sk.warm_up()  # compile here, never inside a planner's time limit
 
     def set_field(self, field) -> None:
         """Swap the risk field (a new forecast) without rebuilding anything else."""
         if field is not None and not callable(getattr(field, "total", None)):
             raise InputError("field must provide total(q) -> (B,)")
         self.field = field
+        self._shared_fk = self._can_share_fk()
+
+    def _can_share_fk(self) -> bool:
+        """Collision and risk can be checked from one set of robot capsules.
+
+        True when the checker is the numba one (it takes capsules) and the
+        field, if any, takes ``capsules=`` of the same robot model (the same
+        capsule geometry), so :meth:`point_capsules` feeds both.
+        """
+        ck = self.checker
+        if getattr(ck, "backend", None) != "numba" or not hasattr(ck, "in_collision_capsules"):
+            return False
+        robot = getattr(ck, "robot", None)
+        if robot is None or not callable(getattr(robot, "capsules", None)):
+            return False
+        f = self.field
+        if f is None:
+            return True
+        fr = getattr(f, "robot", None)
+        if fr is robot:
+            return True
+        try:
+            return bool(
+                np.array_equal(fr.capsule_radii, robot.capsule_radii)
+                and fr.capsule_links == robot.capsule_links
+                and np.array_equal(fr.capsules(robot.home), robot.capsules(robot.home))
+            )
+        except Exception:  # a field of another kind: no shared FK
+            return False
+
+    def point_capsules(self, q: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """``(B, L, 2, 3)`` robot capsules of ``q (B, n)`` for :meth:`free_margins` and
+        :meth:`risk` (``caps=``), or None when this evaluator cannot share them.
+
+        One forward-kinematics pass then serves both the collision and the
+        risk check of the same points (:func:`check_segments`).
+        """
+        if not self._shared_fk or len(q) == 0:
+            return None
+        return self.checker.robot.capsules(q)
 
     @property
     def tau(self) -> float:
@@ -282,11 +326,16 @@ class StateEvaluator:
         return float(self.field.tau) if self.field is not None else math.inf
 
     def _in_bounds(self, q: NDArray) -> NDArray[np.bool_]:
-        ok = np.all(np.isfinite(q), axis=1)
+        # a finite sum proves every entry finite (one pass, the planner's hot path)
+        ok = np.ones(len(q), bool) if math.isfinite(q.sum()) else np.all(np.isfinite(q), axis=1)
+        bounded = ~self.periodic
+        if not bounded.any():
+            return ok
+        qb = q[:, bounded]
         if self.lower is not None:
-            ok &= np.all((q >= self.lower - 1e-12) | self.periodic, axis=1)
+            ok &= np.all(qb >= self.lower[bounded] - 1e-12, axis=1)
         if self.upper is not None:
-            ok &= np.all((q <= self.upper + 1e-12) | self.periodic, axis=1)
+            ok &= np.all(qb <= self.upper[bounded] + 1e-12, axis=1)
         return ok
 
     def evaluate(
@@ -335,15 +384,31 @@ class StateEvaluator:
                 cache[key] = None
         return cache[key]
 
-    def _margin_clear(self, q: NDArray, margin: NDArray | float) -> NDArray[np.bool_]:
-        """Workcell clear by more than ``margin`` (per configuration), self pairs by > 0."""
-        margins = np.broadcast_to(np.asarray(margin, dtype=np.float64), (len(q),))
+    def _margin_clear(
+        self, q: NDArray, margin: NDArray | float, caps: NDArray | None = None
+    ) -> NDArray[np.bool_]:
+        """Workcell clear by more than ``margin`` (per configuration), self pairs by > 0.
+
+        ``caps`` (optional) are ``q``'s robot capsules (:meth:`point_capsules`).
+        """
         ok = np.zeros(len(q), dtype=bool)
-        for m in np.unique(margins):
-            idx = np.flatnonzero(margins == m)
-            sub = q if len(idx) == len(q) else q[idx]
+        if len(q) == 0:
+            return ok
+        if np.ndim(margin) == 0:
+            margins = np.full(len(q), float(margin))
+        else:
+            margins = np.broadcast_to(np.asarray(margin, dtype=np.float64), (len(q),))
+        m_first = margins[0]
+        groups = [m_first] if np.all(margins == m_first) else np.unique(margins)
+        for m in groups:
+            idx = slice(None) if len(groups) == 1 else np.flatnonzero(margins == m)
+            sub = q[idx]
             grown = self._margin_checker(float(m)) if m > 0.0 else None
-            if m <= 0.0:
+            if caps is not None and (m <= 0.0 or grown is not None):
+                # the grown checker shares the robot: the same capsules serve it
+                ck = self.checker if m <= 0.0 else grown
+                ok[idx] = ~ck.in_collision_capsules(caps[idx])
+            elif m <= 0.0:
                 ok[idx] = ~np.asarray(self.checker.in_collision(sub))
             elif grown is not None:
                 ok[idx] = ~np.asarray(grown.in_collision(sub))
@@ -376,24 +441,39 @@ class StateEvaluator:
             free[idx] = self._clear(q[idx], m)
         return free
 
-    def free_margins(self, q: NDArray[np.float64], margins: NDArray[np.float64]):
-        """``(B,)`` like :meth:`free` with one margin per configuration (one distance call)."""
+    def free_margins(
+        self,
+        q: NDArray[np.float64],
+        margins: NDArray[np.float64],
+        caps: NDArray[np.float64] | None = None,
+    ):
+        """``(B,)`` like :meth:`free` with one margin per configuration (one distance call).
+
+        ``caps`` (optional): ``q``'s robot capsules from :meth:`point_capsules`.
+        """
         self.n_calls += 1
         free = self._in_bounds(q)
+        if free.all():
+            return self._margin_clear(q, margins, caps)
         if free.any():
             idx = np.flatnonzero(free)
-            if np.any(margins[idx] > 0.0):
-                free[idx] = self._margin_clear(q[idx], margins[idx])
-            else:
-                free[idx] = ~np.asarray(self.checker.in_collision(q[idx]))
+            sub_caps = None if caps is None else caps[idx]
+            free[idx] = self._margin_clear(q[idx], margins[idx], sub_caps)
         return free
 
-    def risk(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``(B,)`` APF risk of a ``(B, n)`` float array (0 without a person)."""
+    def risk(
+        self, q: NDArray[np.float64], caps: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """``(B,)`` APF risk of a ``(B, n)`` float array (0 without a person).
+
+        ``caps`` (optional): ``q``'s robot capsules from :meth:`point_capsules`.
+        """
         self.n_states += len(q)
         if self.field is None or len(q) == 0:
             return np.zeros(len(q))
         self.n_calls += 1
+        if caps is not None:
+            return np.asarray(self.field.total(capsules=caps), dtype=np.float64)
         return np.asarray(self.field.total(q), dtype=np.float64)
 
     def is_valid(self, q: ArrayLike) -> NDArray[np.bool_]:
@@ -611,6 +691,94 @@ def check_segments(
         at a few interior points (collision and risk, one call for all) and
         dropped at its first violation; its ``prefix`` is then 0.
     """
+    a = np.ascontiguousarray(np.atleast_2d(q1), dtype=np.float64)
+    b = np.ascontiguousarray(np.atleast_2d(q2), dtype=np.float64)
+    n_e = len(a)
+
+    def per_segment(x, dtype):
+        if type(x) is np.ndarray and x.shape == (n_e,) and x.dtype == dtype:
+            if x.flags.writeable and x.flags.c_contiguous:
+                return x  # the kernels only read it
+        elif np.ndim(x) == 0:
+            return np.full(n_e, x, dtype=dtype)
+        # a writable copy: numba compiles read-only arrays as another signature
+        return np.array(np.broadcast_to(np.asarray(x, dtype=dtype), (n_e,)))
+
+    esc = per_segment(escape, bool)
+    ris = per_segment(rise, bool)
+    u0a = np.zeros(n_e) if u0 is None else per_segment(u0, np.float64)
+    thr = evaluator.tau if tau is None else float(tau)
+    st = (u0a < thr) & ~ris
+    mg = per_segment(evaluator.collision_margin_m if margin is None else margin, np.float64)
+    co = per_segment(complete_only, bool)
+    pts, off, m = segment_points(a, b, resolution, evaluator.periodic, max_points=max_points)
+    n_p = len(pts)
+    # one FK pass for every check of these points, where the evaluator can share it
+    share = getattr(evaluator, "point_capsules", None)
+    caps = share(pts) if share is not None and n_p and math.isfinite(pts.sum()) else None
+
+    def free_of(idx, marg):
+        if caps is None:
+            return evaluator.free_margins(pts[idx], marg)
+        return evaluator.free_margins(pts[idx], marg, caps=caps[idx])
+
+    counts = np.diff(off)
+    risk = np.full(n_p, np.nan)
+    free = np.ones(n_p, dtype=bool)
+    alive = np.ones(n_e, dtype=bool)
+    cap = counts.astype(np.int64)
+    # stage 0: probe every long segment at 1/4, 1/2, 3/4 (collision and risk in
+    # one call each). A violation drops a complete-only segment and caps the
+    # others: their admissible prefix cannot reach past the violating probe.
+    # (a batch this small is cheaper to check outright than to probe first)
+    if n_p >= _sk.PROBE_MIN_BATCH:
+        idx0, pseg, pstart = _sk.probe_points(counts, off)
+        if len(idx0):
+            f0 = free_of(idx0, np.repeat(mg[pseg], np.diff(pstart)))
+            free[idx0] = f0
+            r0 = np.full(len(idx0), np.inf)
+            if f0.any():
+                r0[f0] = _risk(evaluator, pts, caps, idx0[f0])
+            risk[idx0] = np.where(f0, r0, np.nan)
+            _sk.apply_probes(f0, r0, idx0, pseg, pstart, off, u0a, thr, esc, ris, co, alive, cap)
+    # stage 1: collision of every point of the live segments (up to the caps)
+    idx1 = _sk.live_points(off, alive, cap)
+    if len(idx1):
+        free[idx1] = free_of(idx1, np.repeat(mg, counts)[idx1])
+    lim = _sk.collision_limits(free, off, alive, cap, co, counts)
+    # stage 2: coarse risk (every stride-th point and the last before the cut)
+    coarse, coff, idx2 = _sk.coarse_points(lim, off, max(1, int(stride)), risk)
+    if len(idx2):
+        risk[idx2] = _risk(evaluator, pts, caps, idx2)
+    # stage 3: every point before each segment's first coarse violation
+    idx3 = _sk.fine_points(risk, off, lim, coarse, coff, u0a, thr, esc, ris, co, st, bool(fine))
+    if len(idx3):
+        risk[idx3] = _risk(evaluator, pts, caps, idx3)
+    prefix = _sk.prefixes(free, risk, off, lim, u0a, thr, esc, ris, st, bool(fine))
+    return SegmentCheck(pts, off, m, free, risk, prefix)
+
+
+def check_segments_reference(
+    evaluator: StateEvaluator,
+    q1: NDArray[np.float64],
+    q2: NDArray[np.float64],
+    resolution: EdgeResolution,
+    *,
+    escape: NDArray[np.bool_] | bool = True,
+    rise: NDArray[np.bool_] | bool = False,
+    u0: NDArray[np.float64] | None = None,
+    tau: float | None = None,
+    margin: NDArray[np.float64] | float | None = None,
+    max_points: int | None = None,
+    stride: int = 4,
+    fine: bool = True,
+    complete_only: NDArray[np.bool_] | bool = False,
+) -> SegmentCheck:
+    """The plain numpy :func:`check_segments` (same arguments and result).
+
+    Kept as the reference the compiled bookkeeping is tested against: every
+    stage here is a Python loop over the segments.
+    """
     a = np.atleast_2d(q1)
     b = np.atleast_2d(q2)
     n_e = len(a)
@@ -621,7 +789,8 @@ def check_segments(
     st = (u0a < thr) & ~ris
     mg = evaluator.collision_margin_m if margin is None else margin
     mg = np.broadcast_to(np.asarray(mg, dtype=np.float64), (n_e,))
-    pts, off, m = segment_points(a, b, resolution, evaluator.periodic, max_points=max_points)
+    per = evaluator.periodic
+    pts, off, m = segment_points_reference(a, b, resolution, per, max_points=max_points)
     n_p = len(pts)
     counts = np.diff(off)
     risk = np.full(n_p, np.nan)
@@ -731,6 +900,19 @@ def check_segments(
     return SegmentCheck(pts, off, m, free, risk, prefix)
 
 
+def _writable(x) -> NDArray[np.float64]:
+    """C-contiguous, writable float64 (numba compiles read-only arrays separately)."""
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    return a if a.flags.writeable else a.copy()
+
+
+def _risk(evaluator, pts: NDArray, caps: NDArray | None, idx: NDArray) -> NDArray:
+    """``evaluator.risk`` of ``pts[idx]``, from the shared capsules when there are some."""
+    if caps is None:
+        return evaluator.risk(pts[idx])
+    return evaluator.risk(pts[idx], caps=caps[idx])
+
+
 def segment_points(
     q1: NDArray, q2: NDArray, resolution: EdgeResolution, periodic: NDArray, *, max_points=None
 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
@@ -741,6 +923,23 @@ def segment_points(
     sub-segment count of each segment. With ``max_points`` (an int, or one
     per segment) a segment keeps only its first ``max_points`` points.
     """
+    q1 = _writable(q1)
+    q2 = _writable(q2)
+    d = q2 - q1
+    d = np.where(periodic, d - TWO_PI * np.round(d / TWO_PI), d)
+    m = resolution.segments(d)
+    keep = m if max_points is None else np.minimum(m, np.asarray(max_points, dtype=np.int64))
+    # writable copies: numba compiles read-only arrays as another signature
+    keep = np.array(np.broadcast_to(keep, m.shape), dtype=np.int64)
+    per = np.array(np.broadcast_to(np.asarray(periodic, dtype=bool), (q1.shape[1],)))
+    pts, offsets = _sk.interpolate(q1, q2, np.ascontiguousarray(d), m, keep, per)
+    return pts, offsets, m
+
+
+def segment_points_reference(
+    q1: NDArray, q2: NDArray, resolution: EdgeResolution, periodic: NDArray, *, max_points=None
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+    """The plain numpy :func:`segment_points` (the reference its kernel is tested against)."""
     d = q2 - q1
     d = np.where(periodic, d - TWO_PI * np.round(d / TWO_PI), d)
     m = resolution.segments(d)
