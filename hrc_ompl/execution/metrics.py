@@ -3,8 +3,10 @@
 :func:`trial_metrics` turns a monitor's logs and a :class:`~.loop.LoopLog`
 into a :class:`TrialResult`: safety (contact, links, minimum clearance, SSM
 margin), reactivity (replans, planning latency, prediction-to-actuation,
-nodes), productivity (task time against the person-free task, path length)
-and loop health (tick misses, loop rate). :meth:`TrialResult.summary` is the
+nodes), productivity (task time against the person-free task, path length),
+loop health (tick misses, loop rate) and the task outcome (``object_placed``,
+``object_place_error_m``, filled in by :func:`~.trial.run_trial`).
+:meth:`TrialResult.summary` is the
 flat row a campaign writes; :meth:`TrialResult.to_dict` adds the event logs.
 
 Latency definitions (s of sim time, charged by the monitor's latency model):
@@ -110,6 +112,12 @@ class TrialResult:
     goal_unsafe_waits: int = 0
     #: ticks whose rescored prefix triggered on the clearance floor (not on U)
     clearance_triggers: int = 0
+    #: the task object ended within ``TaskSpec.place_tolerance_m`` of the place
+    #: target in a completed trial (False for a trial that ended early)
+    object_placed: bool = False
+    #: distance (m) of the object's centre from the place target at the end
+    #: (NaN without a task object)
+    object_place_error_m: float = math.nan
     nodes_explored: list[int] = field(default_factory=list)
     nodes_used: list[int] = field(default_factory=list)
     plan_latencies_s: list[float] = field(default_factory=list)

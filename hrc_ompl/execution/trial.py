@@ -3,17 +3,30 @@
 :func:`run_trial` builds everything from a :class:`TrialConfig`:
 
 1. the task: tool poses over the table (:class:`TaskSpec`) -> joint goals by
-   analytic IK (the collision-free solution nearest the reference posture);
+   analytic IK (the collision-free solution nearest the reference posture),
+   with a vertical lift after the pick and set-down before the place;
 2. the nominal path of every leg, planned once with no person (the straight
-   joint-space segment when it is collision-free, else the planner with an
-   empty cell) and timed with TOPP-RA; the person-free task time is the sum;
+   joint-space segments when they are collision-free, else the planner with
+   an empty cell) and timed with TOPP-RA; the person-free task time is the sum;
 3. the plant: the SAPIEN twin (:class:`TwinPlant`) or the kinematic
-   stand-in, the person from the configured motion clip;
+   stand-in, the person from the configured motion clip, and the task
+   object resting on the table under the pick pose (:func:`task_workcell`);
+   a :class:`PickPlaceGripper` grasps it in the pick dwell and lets go in the
+   place dwell, whatever path the monitor made the arm take in between;
 4. perception (ground truth + noise, faults), the predictor, the risk
    field, the planner and the SSM layer, wired into an
    :class:`~.monitor.ExecutionMonitor`;
 5. the closed loop (:func:`~.loop.run_loop`) and the metrics
-   (:class:`~.metrics.TrialResult`), optionally logged to Rerun.
+   (:class:`~.metrics.TrialResult`, with ``object_placed`` and
+   ``object_place_error_m``), optionally logged to Rerun.
+
+Gripper geometry: the tool points down and holds the object's centre
+``grasp_offset_m`` below the flange (a parallel gripper of about
+Robotiq-2F-85 size; it has no collision model of its own). With the default
+table (top z = 0.08 m) and the 0.1 m tall object, the default pick and place
+flange height 0.28 m puts the object on the table; the transfer runs
+``approach_m`` = 0.07 m higher (the flange at 0.35 m, the object's bottom
+7 cm above the table).
 
 :func:`walk_by_trial` and :func:`standing_trial` are ready-made configurations
 (the demo's walk-by and the "person standing in the path" check); a
@@ -32,7 +45,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from hrc_ompl._checks import require_positive
 from hrc_ompl.errors import InputError, PlanningError
@@ -53,12 +66,14 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "TOOL_DOWN",
+    "PickPlaceGripper",
     "TaskSpec",
     "TrialConfig",
     "TwinPlant",
     "build_task",
     "run_trial",
     "standing_trial",
+    "task_workcell",
     "walk_by_trial",
 ]
 
@@ -74,26 +89,45 @@ class TaskSpec:
     """Pick-and-place as tool positions (m, world frame), tool pointing down.
 
     The arm starts at ``home_m``, goes to ``pick_m``, dwells ``dwell_s``
-    (gripper), goes to ``place_m``, dwells, and (``return_home``) goes back.
+    (the gripper closes halfway through), goes to ``place_m`` lifting the
+    object ``approach_m`` off the table and setting it down vertically,
+    dwells (the gripper opens halfway through), and (``return_home``) goes
+    back.
 
     Attributes
     ----------
     home_m, pick_m, place_m : (3,) tuple
-        Flange (``tool0``) positions; defaults lie over the default table.
+        Flange (``tool0``) positions; the defaults hold the object on the
+        default table at pick and place (see the module docstring).
     dwell_s : float
         Pause at pick and place (s).
     return_home : bool
     velocity_scale, acceleration_scale : float
         Speed and acceleration override (0, 1] of the TOPP-RA timing.
+    grasp_offset_m : float
+        Flange to the grasped object's centre along the tool axis (m).
+    approach_m : float
+        Lift above the pick and set-down height above the place (m) of the
+        loaded leg; 0 = go straight from pick to place.
+    grasp_tolerance_m : float
+        The gripper closes only when the object's centre is within this of
+        the grasp point (m); otherwise the grasp misses.
+    place_tolerance_m : float
+        ``object_placed`` when the object ends within this of the place
+        target (m): its resting pose under ``place_m``.
     """
 
     home_m: tuple[float, float, float] = (0.30, 0.0, 0.60)
-    pick_m: tuple[float, float, float] = (0.55, 0.25, 0.35)
-    place_m: tuple[float, float, float] = (0.55, -0.30, 0.35)
+    pick_m: tuple[float, float, float] = (0.55, 0.25, 0.28)
+    place_m: tuple[float, float, float] = (0.55, -0.30, 0.28)
     dwell_s: float = 0.3
     return_home: bool = True
     velocity_scale: float = 0.6
     acceleration_scale: float = 0.6
+    grasp_offset_m: float = 0.15
+    approach_m: float = 0.07
+    grasp_tolerance_m: float = 0.02
+    place_tolerance_m: float = 0.03
 
     def __post_init__(self) -> None:
         for name in ("home_m", "pick_m", "place_m"):
@@ -105,6 +139,18 @@ class TaskSpec:
             v = require_positive(getattr(self, name), name)
             if v > 1:
                 raise InputError(f"{name} must be in (0, 1], got {v!r}")
+        require_positive(self.grasp_offset_m, "grasp_offset_m", allow_zero=True)
+        require_positive(self.approach_m, "approach_m", allow_zero=True)
+        require_positive(self.grasp_tolerance_m, "grasp_tolerance_m")
+        require_positive(self.place_tolerance_m, "place_tolerance_m")
+
+    def object_center(self, tool_m: ArrayLike) -> NDArray[np.float64]:
+        """Centre ``(3,)`` of the grasped object when the flange is at ``tool_m`` (tool down)."""
+        return np.asarray(tool_m, dtype=np.float64) - (0.0, 0.0, self.grasp_offset_m)
+
+    def approach_point(self, tool_m: ArrayLike) -> NDArray[np.float64]:
+        """Flange position ``(3,)`` ``approach_m`` above ``tool_m``."""
+        return np.asarray(tool_m, dtype=np.float64) + (0.0, 0.0, self.approach_m)
 
     def tool_positions(self) -> list[tuple[str, NDArray[np.float64]]]:
         out = [("home", self.home_m), ("pick", self.pick_m), ("place", self.place_m)]
@@ -237,10 +283,13 @@ def build_task(
 ) -> tuple[NDArray[np.float64], list[Segment]]:
     """Start configuration ``(6,)`` and the nominal segments of the task.
 
-    Each leg's nominal path is the straight joint segment when it is
-    collision-free (checked every ``verify_step_rad``), else the planner's
-    path in ``empty_field`` (no person). Raises :class:`PlanningError` when a
-    leg has no nominal path.
+    Each leg's nominal path is the polyline of straight joint segments
+    through its via points when every segment is collision-free (checked
+    every ``verify_step_rad``), else the planner's path in ``empty_field``
+    (no person) from goal to goal. Only the loaded leg, pick -> place, has via
+    points: ``task.approach_m`` above the pick (lift) and above the place
+    (set down), so the carried object clears the table. Raises :class:`PlanningError` when a leg has
+    no nominal path.
     """
     names_pos = task.tool_positions()
     qs = []
@@ -252,8 +301,19 @@ def build_task(
     segments = []
     for i in range(1, len(qs)):
         a, b = qs[i - 1], qs[i]
-        if _segment_free(checker, a, b, verify_step_rad):
-            path = np.stack([a, b])
+        via = []
+        if task.approach_m > 0.0 and (names_pos[i - 1][0], names_pos[i][0]) == ("pick", "place"):
+            # the loaded leg: lift straight up off the table, set down straight
+            via = [
+                solve_goal(robot, checker, task.approach_point(names_pos[k][1]), qs[k])
+                for k in (i - 1, i)
+            ]
+        points = np.stack([a, *via, b])
+        if all(
+            _segment_free(checker, points[k], points[k + 1], verify_step_rad)
+            for k in range(len(points) - 1)
+        ):
+            path = points
         else:
             if planner is None or empty_field is None:
                 raise PlanningError(f"leg {i} is not a free straight segment and no planner given")
@@ -271,6 +331,269 @@ def build_task(
             )
         )
     return qs[0], segments
+
+
+# ---------------------------------------------------------------- task object
+
+
+def _support_top(workcell: Any, xy: NDArray) -> float:
+    """Height (m) under ``xy (2,)``: the table top inside its footprint, else the floor."""
+    table = workcell.table
+    if table is not None:
+        local = table.rotation.T @ (np.array([xy[0], xy[1], table.center[2]]) - table.center)
+        if np.all(np.abs(local[:2]) <= np.asarray(table.size[:2]) / 2.0):
+            return float(table.top_z)
+    return float(workcell.floor_z_m)
+
+
+def resting_center(workcell: Any, xy: ArrayLike) -> NDArray[np.float64]:
+    """Centre ``(3,)`` of the workcell's task object standing upright on the surface at ``xy``."""
+    xy = np.asarray(xy, dtype=np.float64)[:2]
+    h = float(workcell.task_object.size[2])
+    return np.array([xy[0], xy[1], _support_top(workcell, xy) + h / 2.0])
+
+
+def task_workcell(task: TaskSpec, base: Any = None) -> Any:
+    """``base`` (default ``Workcell()``) with its task object standing under ``task.pick_m``.
+
+    The object keeps its size and stands upright on the table (or the floor
+    outside the table) where the gripper picks it. When the pick height does
+    not hold the object there (``task.object_center(pick_m)`` more than 5 mm
+    from its resting centre) a warning says the grasp will miss.
+    """
+    from hrc_ompl.robot import Box, Workcell
+
+    base = Workcell() if base is None else base
+    if base.task_object is None:
+        return base
+    center = resting_center(base, task.pick_m)
+    gap = float(np.linalg.norm(task.object_center(task.pick_m) - center))
+    if gap > 5e-3:
+        logger.warning(
+            "the object rests %.3f m from the grasp point of pick_m=%s (grasp_offset_m=%.3f): "
+            "the gripper will not reach it",
+            gap,
+            list(task.pick_m),
+            task.grasp_offset_m,
+        )
+    obj = base.task_object
+    return replace(base, task_object=Box(obj.name, tuple(center), obj.size))
+
+
+class _TwinCarrier:
+    """The task object of the SAPIEN twin (physics decides where it rests)."""
+
+    def __init__(self, twin: Any) -> None:
+        self.twin = twin
+
+    def tool_pose(self) -> NDArray:
+        return self.twin.tool_pose()
+
+    def object_pose(self) -> NDArray:
+        return self.twin.object_pose()
+
+    def attach(self) -> None:
+        self.twin.attach_object()
+
+    def release(self) -> None:
+        self.twin.release_object()
+
+    def settle(self, duration_s: float) -> None:
+        if duration_s > 0:
+            self.twin.run_until(self.twin.time_s + duration_s)
+
+
+class _KinematicCarrier:
+    """The task object of the kinematic plant: rigid on the flange, dropped upright when let go."""
+
+    def __init__(self, robot: Any, plant: Any, workcell: Any) -> None:
+        self.robot, self.plant, self.workcell = robot, plant, workcell
+        self._pose = np.array(workcell.task_object.pose, dtype=np.float64)
+        self._offset: NDArray | None = None
+
+    def tool_pose(self) -> NDArray:
+        return self.robot.tool_pose(self.plant.state()[0])[0]
+
+    def object_pose(self) -> NDArray:
+        if self._offset is not None:
+            return self.tool_pose() @ self._offset
+        return self._pose.copy()
+
+    def attach(self) -> None:
+        self._offset = np.linalg.inv(self.tool_pose()) @ self._pose
+
+    def release(self) -> None:
+        pose = self.object_pose()
+        self._offset = None
+        pose[:3, 3] = resting_center(self.workcell, pose[:2, 3])
+        self._pose = pose
+
+    def settle(self, duration_s: float) -> None:
+        return None
+
+
+class PickPlaceGripper:
+    """Closes on the task object in the pick dwell, opens in the place dwell.
+
+    The monitor reports when each segment's task motion has ended
+    (``segment_end_times``): the arm is then at that segment's goal, and
+    the next segment starts after its dwell. The gripper closes
+    ``dwell_s / 2`` after the end of the segment named ``"pick"``, if the
+    object's centre lies within ``task.grasp_tolerance_m`` of the grasp
+    point (``grasp_offset_m`` down the tool axis; it retries every step
+    otherwise), and opens ``dwell_s / 2`` after the end of the following
+    ``"place"`` segment. In between the object rides on the flange along
+    whatever the arm does (detours, holds, retreats, rejoins).
+
+    Parameters
+    ----------
+    monitor : ExecutionMonitor
+        Its ``segment_end_times`` (s) drive the gripper.
+    segments : sequence of Segment
+    task : TaskSpec
+    carrier : object
+        ``tool_pose() -> (4, 4)``, ``object_pose() -> (4, 4)``, ``attach()``,
+        ``release()``, ``settle(duration_s)``.
+    place_target_m : (3,) array
+        Where the object's centre should end (its resting pose under ``place_m``).
+    """
+
+    #: let the released object come to rest this long before it is measured (s)
+    SETTLE_S = 0.3
+
+    def __init__(self, monitor: Any, segments: Any, task: TaskSpec, carrier: Any, place_target_m):
+        names = [s.name for s in segments]
+        self.monitor, self.task, self.carrier = monitor, task, carrier
+        self.pick_index = names.index("pick") if "pick" in names else None
+        self.place_index = None
+        if self.pick_index is not None and "place" in names[self.pick_index + 1 :]:
+            self.place_index = names.index("place", self.pick_index + 1)
+        self.place_target_m = np.asarray(place_target_m, dtype=np.float64)
+        self.state = "open"  # open -> carrying -> released
+        self.grasp_time_s: float | None = None
+        self.release_time_s: float | None = None
+        self.grasp_error_m = math.nan
+        #: largest change (m) of the object's offset from the flange while carried
+        self.max_offset_change_m = 0.0
+        self._offset: NDArray | None = None
+        self.notes: list[str] = []
+
+    def _due(self, index: int | None, t: float) -> bool:
+        ends = self.monitor.segment_end_times
+        if index is None or len(ends) <= index:
+            return False
+        return t + 1e-9 >= ends[index] + self.task.dwell_s / 2.0
+
+    def grasp_error(self) -> float:
+        """Distance (m) of the object's centre from the grasp point of the flange now."""
+        tip = self.carrier.tool_pose() @ np.array([0.0, 0.0, self.task.grasp_offset_m, 1.0])
+        return float(np.linalg.norm(self.carrier.object_pose()[:3, 3] - tip[:3]))
+
+    def update(self, t: float) -> None:
+        """Act at sim time ``t`` (call before every physics step)."""
+        if self.state == "open" and self._due(self.pick_index, t):
+            err = self.grasp_error()
+            if err <= self.task.grasp_tolerance_m:
+                self.carrier.attach()
+                self.state, self.grasp_time_s, self.grasp_error_m = "carrying", t, err
+                self._offset = np.linalg.inv(self.carrier.tool_pose()) @ self.carrier.object_pose()
+                logger.info("t=%.2f gripper closed on the object (%.1f mm off)", t, err * 1e3)
+            elif math.isnan(self.grasp_error_m):
+                self.grasp_error_m = err
+                logger.warning("t=%.2f grasp missed: object %.3f m from the gripper", t, err)
+        elif self.state == "carrying":
+            rel = np.linalg.inv(self.carrier.tool_pose()) @ self.carrier.object_pose()
+            change = float(np.linalg.norm(rel[:3, 3] - self._offset[:3, 3]))
+            self.max_offset_change_m = max(self.max_offset_change_m, change)
+            if self._due(self.place_index, t):
+                self.carrier.release()
+                self.state, self.release_time_s = "released", t
+                logger.info("t=%.2f gripper opened", t)
+
+    def finish(self, t_end: float) -> None:
+        """After the loop: open a gripper whose place dwell was cut off; let the object settle."""
+        ends = self.monitor.segment_end_times
+        if (
+            self.state == "carrying"
+            and self.place_index is not None
+            and len(ends) > self.place_index
+        ):
+            self.carrier.release()
+            self.state, self.release_time_s = "released", t_end
+        if self.release_time_s is not None:
+            self.carrier.settle(self.release_time_s + self.SETTLE_S - t_end)
+        if self.state == "open" and self.pick_index is not None:
+            self.notes.append(
+                "grasp missed"
+                if not math.isnan(self.grasp_error_m)
+                else "the arm never reached the pick dwell"
+            )
+
+    def place_error_m(self) -> float:
+        """Distance (m) of the object's centre from the place target now."""
+        return float(np.linalg.norm(self.carrier.object_pose()[:3, 3] - self.place_target_m))
+
+    def record(self) -> dict:
+        return {
+            "state": self.state,
+            "grasp_time_s": self.grasp_time_s,
+            "release_time_s": self.release_time_s,
+            "grasp_error_m": self.grasp_error_m,
+            "max_offset_change_m": self.max_offset_change_m,
+            "segment_end_times": list(self.monitor.segment_end_times),
+            "object_pose": self.carrier.object_pose().tolist(),
+        }
+
+
+class _GrippedPlant:
+    """A plant whose gripper acts before every physics step.
+
+    For the kinematic plant it also adds the carried object to the ground
+    truth (the twin does that itself): its exact box-capsule distance to the
+    person enters the clearance, and an overlap is a contact of link
+    ``"task_object"``.
+    """
+
+    def __init__(self, plant: Any, gripper: PickPlaceGripper, human: Any = None) -> None:
+        self.plant, self.gripper, self.human = plant, gripper, human
+        self.dt_s = plant.dt_s
+        self._pose: NDArray | None = None
+
+    @property
+    def time_s(self) -> float:
+        return self.plant.time_s
+
+    def reset(self, q0: NDArray) -> None:
+        self.plant.reset(q0)
+
+    def set_person(self, pose: NDArray | None) -> None:
+        self._pose = pose
+        self.plant.set_person(pose)
+
+    def step(self, target: Any) -> None:
+        self.gripper.update(self.plant.time_s)
+        self.plant.step(target)
+
+    def state(self) -> tuple[NDArray, NDArray]:
+        return self.plant.state()
+
+    def ground_truth(self) -> GroundTruth:
+        gt = self.plant.ground_truth()
+        if self.human is None or self._pose is None or self.gripper.state != "carrying":
+            return gt
+        from hrc_ompl.twin._kernels import box_capsule_distances
+
+        segs, radii = self.human.capsules(self._pose)
+        half = np.asarray(self.gripper.carrier.workcell.task_object.size, dtype=np.float64) / 2
+        d, _ = box_capsule_distances(
+            self.gripper.carrier.object_pose(),
+            half,
+            np.ascontiguousarray(segs, dtype=np.float64),
+            np.ascontiguousarray(radii, dtype=np.float64),
+        )
+        d_min = float(d.min())
+        links = gt.contact_links + (("task_object",) if d_min < 0.0 else ())
+        return GroundTruth(min(gt.clearance_m, d_min), tuple(sorted(links)))
 
 
 # ----------------------------------------------------------------------- plant
@@ -372,7 +695,7 @@ def run_trial(
     wall0 = time.perf_counter()
     mcfg = replace(config.monitor, seed=int(seed) * 1000 + config.monitor.seed)
     robot = robot or UR16e()
-    workcell = Workcell()
+    workcell = task_workcell(config.task, Workcell())
     if checker is None:
         from hrc_ompl.robot import CollisionChecker
 
@@ -443,10 +766,19 @@ def run_trial(
                 HumanMotion(track.positions, track.rate_hz, start_time_s=track.t_offset_s)
             )
         plant = TwinPlant(twin)
+        carrier = _TwinCarrier(twin) if workcell.task_object is not None else None
     else:
         from hrc_ompl.execution.plant import KinematicPlant
 
         plant = KinematicPlant(robot, human, dt_s=config.timestep_s)
+        carrier = None
+        if workcell.task_object is not None:
+            carrier = _KinematicCarrier(robot, plant, workcell)
+    gripper = None
+    if carrier is not None:
+        place_target = resting_center(workcell, config.task.place_m)
+        gripper = PickPlaceGripper(monitor, segments, config.task, carrier, place_target)
+        plant = _GrippedPlant(plant, gripper, human if config.plant == "kinematic" else None)
     plant.reset(q0)
     stream = PerceptionStream(
         track,
@@ -472,6 +804,9 @@ def run_trial(
             hooks=hooks,
             keep_person=monitor.keep_frames,
         )
+    if gripper is not None:
+        gripper.finish(plant.time_s)
+        log.extra["gripper"] = gripper.record()
     result = trial_metrics(
         monitor,
         log,
@@ -482,11 +817,20 @@ def run_trial(
         seed=seed,
         wall_time_s=time.perf_counter() - wall0,
     )
-    if config.plant == "twin":
-        result.max_tracking_error_deg = float(
-            np.rad2deg(np.max(plant.twin.truth.max_tracking_error_rad))
+    if gripper is not None:
+        result.object_place_error_m = gripper.place_error_m()
+        result.object_placed = bool(
+            result.completed
+            and gripper.state == "released"
+            and result.object_place_error_m <= config.task.place_tolerance_m
         )
-        env = plant.twin.truth.env_contact_pairs
+        result.notes.extend(gripper.notes)
+        if gripper.state == "released" and not result.object_placed and result.completed:
+            result.notes.append(f"object placed {result.object_place_error_m:.3f} m off target")
+    if config.plant == "twin":
+        twin = plant.plant.twin if isinstance(plant, _GrippedPlant) else plant.twin
+        result.max_tracking_error_deg = float(np.rad2deg(np.max(twin.truth.max_tracking_error_rad)))
+        env = twin.truth.env_contact_pairs
         if env:
             result.notes.append("workcell contacts: " + ", ".join(f"{a}|{b}" for a, b in env))
     if recorder is not None:

@@ -18,22 +18,36 @@ loading for the same reason (SAPIEN builds render materials for them).
   axis, so each actor is rotated to map +x onto its bone. PhysX capsule
   lengths are fixed when built (the median bone length of the clip); the
   ground-truth clearance uses the exact per-frame segments.
-- **Workcell**: the table, the task object (dynamic, can be attached to the
-  tool) and any walls of :class:`hrc_ompl.robot.Workcell`; the floor is a
-  ground plane.
+- **Workcell**: the table, the task object and any walls of
+  :class:`hrc_ompl.robot.Workcell`; the floor is a ground plane.
+- **Task object**: a dynamic box resting where the workcell puts it.
+  :meth:`DigitalTwin.attach_object` grasps it: it turns kinematic, stops
+  colliding with the arm, and from then on is posed rigidly on the tool
+  flange after every physics step with the flange-to-object offset measured
+  at the grasp; :meth:`DigitalTwin.release_object` hands it back to physics.
+  While carried it is part of the robot for the ground truth (below).
 
 Ground truth (:class:`GroundTruth`, every physics step): the robot–human
 contacts reported by PhysX (which robot link touched which capsule of which
 person), robot contacts with the workcell, and the exact minimum
 robot–human clearance: signed capsule–capsule distance between the robot's
 capsules at the simulated joint positions and every person's capsules.
+A carried task object counts as a robot link named ``"task_object"``: its
+exact box–capsule distance to every person enters the clearance, an overlap
+(distance at most ``contact_tolerance_m``) is a robot–human
+:class:`Contact`, and a corner or edge of it sunk more than
+``object_penetration_tol_m`` into the table, the floor or a wall is a
+workcell contact. These are geometric because PhysX generates no contacts
+between a kinematic body and kinematic (people) or static (workcell) ones.
 :class:`TruthSummary` accumulates them over a trial.
 
 Collision filtering (PhysX: a pair collides when either shape's group-0
 bits meet the other's group-1 mask): robot links collide with people,
 the workcell, the task object and each other (non-adjacent links); people
 only with the robot and the object; the base link ignores the floor it
-stands on.
+stands on; a carried object not with the arm that holds it (measured: with
+only its own mask cleared, PhysX still reports wrist–object contacts, since
+the wrist's mask enables the pair).
 """
 
 from __future__ import annotations
@@ -54,7 +68,12 @@ from hrc_ompl._checks import as_float_array, require_positive
 from hrc_ompl.errors import InputError, ModelFileError
 from hrc_ompl.human import CAPSULE_NAMES, HumanModel
 from hrc_ompl.timing import TimedTrajectory
-from hrc_ompl.twin._kernels import capsule_actor_poses, closest_capsule_pair
+from hrc_ompl.twin._kernels import (
+    box_capsule_distances,
+    box_point_closest,
+    capsule_actor_poses,
+    closest_capsule_pair,
+)
 from hrc_ompl.twin.controller import JointCommand, JointTrajectoryController
 from hrc_ompl.twin.motion import HumanMotion
 
@@ -65,6 +84,9 @@ __all__ = ["Contact", "DigitalTwin", "GroundTruth", "TruthSummary", "TwinConfig"
 # Collision group bits (group 0 = "I am", group 1 = "I collide with").
 _ROBOT, _HUMAN, _TABLE, _FLOOR, _OBJECT = 1, 2, 4, 8, 16
 _ALL = _ROBOT | _HUMAN | _TABLE | _FLOOR | _OBJECT
+#: The group bit of the carried object: in no robot link's mask (and the robot
+#: is not in its mask), so neither side enables the pair.
+_CARRIED = 32
 
 #: Default PD gains: stiff position control like a real joint servo. With the
 #: passive-force feed-forward these keep the tracking error below 0.3° at
@@ -102,6 +124,10 @@ class TwinConfig:
         Capsule radii of the people.
     object_density_kg_m3 : float
         Density of the task object (kg/m³).
+    object_penetration_tol_m : float
+        A carried object sunk deeper than this (m) into the workcell is a
+        workcell contact (the grasp and the release, on the table, stay
+        within it).
     """
 
     timestep_s: float = 1.0 / 250.0
@@ -115,6 +141,7 @@ class TwinConfig:
     truth_every: int = 1
     human_model: HumanModel = field(default_factory=HumanModel)
     object_density_kg_m3: float = 500.0
+    object_penetration_tol_m: float = 3e-3
 
     def __post_init__(self) -> None:
         require_positive(self.timestep_s, "timestep_s")
@@ -130,13 +157,15 @@ class TwinConfig:
                 raise InputError(f"{name} must be >= 1, got {getattr(self, name)!r}")
         require_positive(self.contact_tolerance_m, "contact_tolerance_m", allow_zero=True)
         require_positive(self.object_density_kg_m3, "object_density_kg_m3")
+        require_positive(self.object_penetration_tol_m, "object_penetration_tol_m", allow_zero=True)
 
 
 @dataclass(frozen=True)
 class Contact:
     """One touching pair reported by PhysX at ``time_s``.
 
-    ``robot_link`` touched ``other``: ``"<person>/<capsule>"`` for a person
+    ``robot_link`` touched ``other`` (``"task_object"`` for the object the
+    robot carries): ``"<person>/<capsule>"`` for a person
     (then ``person`` is the person's index and ``capsule`` the capsule
     name, e.g. ``"LAEL-LWPS"``), otherwise a workcell name (``"table"``,
     ``"floor"``, ``"task_object"``, a wall, or another robot link for
@@ -171,7 +200,8 @@ class GroundTruth:
         Minimum signed distance between robot and human capsules (m;
         negative = overlap; ``inf`` without people).
     closest_robot_link : str or None
-        Link of the robot capsule closest to a person.
+        Link of the robot capsule closest to a person (``"task_object"``
+        when the carried object is the closest part).
     closest_person : int or None
     closest_capsule : str or None
         The person's closest capsule.
@@ -296,6 +326,18 @@ def _physics_only_urdf(urdf_path: Path, out_dir: str) -> str:
     path = os.path.join(out_dir, urdf_path.name)
     tree.write(path)
     return path
+
+
+def _box_edges(half: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The 12 edges ``(12, 2, 3)`` of a box of half sizes ``half (3,)`` in its own frame."""
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    edges = [
+        (a, b)
+        for a in range(8)
+        for b in range(a + 1, 8)
+        if np.count_nonzero(corners[a] != corners[b]) == 1
+    ]
+    return np.ascontiguousarray(np.array([[corners[a], corners[b]] for a, b in edges]) * half)
 
 
 class _Person:
@@ -432,6 +474,12 @@ class DigitalTwin:
         for wall in wc.walls:
             self._static_box(wall.name, wall, _TABLE, _ROBOT | _OBJECT)
         self.task_object = None
+        #: (name, pose (4,4), half sizes (3,)) of the fixed obstacles, for the carried object
+        self._obstacles = [
+            (b.name, b.pose, np.asarray(b.size, dtype=np.float64) / 2.0)
+            for b in wc.obstacles()
+            if wc.task_object is None or b.name != wc.task_object.name
+        ]
         if wc.task_object is not None:
             box = wc.task_object
             builder = self.scene.create_actor_builder()
@@ -447,6 +495,8 @@ class DigitalTwin:
             self._object_body = entity.find_component_by_type(
                 sapien.physx.PhysxRigidDynamicComponent
             )
+            self._object_half = np.asarray(box.size, dtype=np.float64) / 2.0
+            self._object_edges = _box_edges(self._object_half)
 
     # ----------------------------------------------------------------- people
     def add_person(self, motion: HumanMotion) -> int:
@@ -572,19 +622,62 @@ class DigitalTwin:
         return self.link_pose(self.robot.tool_link)
 
     # ------------------------------------------------------------ task object
-    def attach_object(self) -> None:
-        """Grasp the task object: it becomes kinematic and follows the tool rigidly."""
+    @property
+    def object_attached(self) -> bool:
+        """True while the tool carries the task object."""
+        return self._attached is not None
+
+    def object_pose(self) -> NDArray[np.float64]:
+        """World pose ``(4, 4)`` of the task object as simulated."""
         if self.task_object is None:
             raise InputError("the workcell has no task object")
-        tool = self._links[self.robot.tool_link].entity_pose
-        self._attached = tool.inv() * self.task_object.get_pose()
-        self._object_body.set_kinematic(True)
+        return np.asarray(self.task_object.get_pose().to_transformation_matrix(), np.float64)
+
+    def grasp_offset(self) -> NDArray[np.float64] | None:
+        """Flange-to-object transform ``(4, 4)`` of the current grasp (None when not carried)."""
+        if self._attached is None:
+            return None
+        return np.asarray(self._attached.to_transformation_matrix(), np.float64)
+
+    def attach_object(self) -> NDArray[np.float64]:
+        """Grasp the task object where it is; returns the grasp offset ``(4, 4)`` (flange frame).
+
+        The object becomes kinematic, stops colliding with the arm (it is
+        part of the robot now: contacts with people and clearance count it
+        as the link ``"task_object"``), and is posed at ``tool @ offset``
+        after every physics step. Attaching an attached object keeps the
+        first grasp.
+        """
+        if self.task_object is None:
+            raise InputError("the workcell has no task object")
+        if self._attached is None:
+            tool = self._links[self.robot.tool_link].entity_pose
+            self._attached = tool.inv() * self.task_object.get_pose()
+            self._object_body.set_kinematic(True)
+            self._regroup_object(_CARRIED, _ALL & ~_ROBOT, ("robot", "task_object", None, None))
+            logger.debug("t=%.3f task object grasped", self.time_s)
+        return self.grasp_offset()
 
     def release_object(self) -> None:
-        """Let go of the task object (it becomes dynamic again)."""
+        """Let go of the task object: dynamic again, at rest, colliding with the arm again."""
         if self._attached is not None:
             self._object_body.set_kinematic(False)
+            self._object_body.set_linear_velocity([0.0, 0.0, 0.0])
+            self._object_body.set_angular_velocity([0.0, 0.0, 0.0])
+            name = self.workcell.task_object.name
+            self._regroup_object(_OBJECT, _ALL, ("env", name, None, None))
             self._attached = None
+            logger.debug("t=%.3f task object released", self.time_s)
+
+    def _regroup_object(self, group: int, mask: int, label: tuple) -> None:
+        """New collision groups and contact label of the task object (from the next step)."""
+        self._set_groups(self.task_object, group, mask)
+        self._labels[self.task_object.per_scene_id] = label
+
+    def _carry_object(self) -> None:
+        """Pose the carried object on the flange as it is now (after a physics step)."""
+        tool = self._links[self.robot.tool_link].entity_pose
+        self.task_object.set_pose(tool * self._attached)
 
     # ------------------------------------------------------------- stepping
     def step(self, n: int = 1) -> GroundTruth:
@@ -606,10 +699,9 @@ class DigitalTwin:
                 )
             if self.people:
                 self._pose_people(t_next, teleport=False)
-            if self._attached is not None:
-                tool = self._links[self.robot.tool_link].entity_pose
-                self._object_body.set_kinematic_target(tool * self._attached)
             self.scene.step()
+            if self._attached is not None:
+                self._carry_object()
             self._step_count += 1
             self.time_s = t_next
             if self._step_count % every == 0:
@@ -665,6 +757,12 @@ class DigitalTwin:
             p_rob = a + rob_r[i] * unit
             p_hum = b - hum_r[j] * unit
         contacts, env = self._contacts()
+        if self._attached is not None:
+            obj = self._object_truth(clearance)
+            if obj is not None and obj[0] is not None:
+                clearance, link, person, capsule, p_rob, p_hum = obj[0]
+            contacts = contacts + self._object_person_contacts(obj)
+            env = env + self._object_env_contacts()
         return GroundTruth(
             time_s=self.time_s,
             q=q,
@@ -680,6 +778,66 @@ class DigitalTwin:
             contacts=contacts,
             env_contacts=env,
         )
+
+    def _object_truth(self, clearance: float):
+        """Carried object vs people, or None without people.
+
+        Returns ``(closer, d (P*K,), K)``: ``closer`` is ``(clearance, "task_object",
+        person, capsule, object point, person point)`` when the object is closer
+        to a person than ``clearance`` (the robot capsules'), else None; ``d``
+        the object's signed distance to every person capsule.
+        """
+        if not self.people:
+            return None
+        T = self.object_pose()
+        segs, radii = self.human_capsules(self.time_s)
+        n_k = segs.shape[1]
+        hum = np.ascontiguousarray(segs.reshape(-1, 2, 3))
+        hum_r = np.ascontiguousarray(radii.reshape(-1))
+        d, t = box_capsule_distances(T, self._object_half, hum, hum_r)
+        j = int(np.argmin(d))
+        closer = None
+        if d[j] < clearance:
+            b = hum[j, 0] + t[j] * (hum[j, 1] - hum[j, 0])
+            p_obj = box_point_closest(T, self._object_half, b)
+            ab = b - p_obj
+            n = np.linalg.norm(ab)
+            unit = ab / n if n > 1e-12 else np.array([0.0, 0.0, 1.0])
+            closer = (
+                float(d[j]),
+                "task_object",
+                int(j // n_k),
+                CAPSULE_NAMES[j % n_k],
+                p_obj,
+                b - hum_r[j] * unit,
+            )
+        return closer, d, n_k
+
+    def _object_person_contacts(self, obj) -> tuple[Contact, ...]:
+        if obj is None:
+            return ()
+        _, d, n_k = obj
+        tol = self.config.contact_tolerance_m
+        out = []
+        for j in np.flatnonzero(d <= tol):
+            person, cap = int(j // n_k), CAPSULE_NAMES[j % n_k]
+            other = f"{person}/{cap}"
+            out.append(Contact(self.time_s, "task_object", other, person, cap, float(d[j]), 0.0))
+        return tuple(out)
+
+    def _object_env_contacts(self) -> tuple[Contact, ...]:
+        """The carried object's edges sunk into a fixed obstacle (geometric, see the module doc)."""
+        T = self.object_pose()
+        edges = self._object_edges @ T[:3, :3].T + T[:3, 3]  # (12, 2, 3) world
+        zero = np.zeros(len(edges))
+        tol = self.config.object_penetration_tol_m
+        out = []
+        for name, pose, half in self._obstacles:
+            d, _ = box_capsule_distances(pose, half, edges, zero)
+            depth = float(d.min())
+            if depth < -tol:
+                out.append(Contact(self.time_s, "task_object", name, None, None, depth, 0.0))
+        return tuple(out)
 
     def _contacts(self) -> tuple[tuple[Contact, ...], tuple[Contact, ...]]:
         tol = self.config.contact_tolerance_m

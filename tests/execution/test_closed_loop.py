@@ -18,7 +18,7 @@ from hrc_ompl.human import JOINT_INDEX
 from hrc_ompl.robot import CollisionChecker, UR16e, Workcell
 
 TARGET = np.array([0.62, 0.0, 0.38])
-TASK = TaskSpec(pick_m=(0.3, 0.6, 0.35), place_m=(0.3, -0.6, 0.35))
+TASK = TaskSpec(pick_m=(0.3, 0.6, 0.35), place_m=(0.3, -0.6, 0.35), approach_m=0.0)
 
 
 @pytest.fixture(scope="module")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from hrc_ompl.geometry import capsule_distance_matrix, segment_segment_closest
 from hrc_ompl.twin._kernels import capsule_actor_poses, closest_capsule_pair
@@ -58,3 +59,30 @@ def test_actor_poses_map_local_x_onto_segments(rng):
         np.testing.assert_allclose(R[:, 0], d / np.linalg.norm(d), atol=1e-12)
     np.testing.assert_allclose(_quat_to_matrix(poses[0, 3:])[:, 0], [-1.0, 0, 0], atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(poses[:, 3:], axis=1), 1.0, atol=1e-12)
+
+
+def test_box_capsule_distances_match_dense_sampling(rng):
+    from scipy.spatial.transform import Rotation
+
+    from hrc_ompl.twin._kernels import box_capsule_distances, box_point_closest
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=3).as_matrix()
+    T[:3, 3] = (0.1, 0.2, 0.3)
+    h = np.array([0.03, 0.03, 0.05])
+    B = rng.normal(size=(30, 2, 3)) * 0.15 + T[:3, 3]
+    rb = rng.uniform(0.02, 0.06, 30)
+    d, t = box_capsule_distances(T, h, B, rb)
+    s = np.linspace(0.0, 1.0, 20001)
+    for j in range(len(B)):
+        pts = B[j, 0] + s[:, None] * (B[j, 1] - B[j, 0])
+        loc = (pts - T[:3, 3]) @ T[:3, :3]
+        q = np.abs(loc) - h
+        sd = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+        assert d[j] == pytest.approx(sd.min() - rb[j], abs=1e-6)
+        p = B[j, 0] + t[j] * (B[j, 1] - B[j, 0])
+        if d[j] + rb[j] > 1e-9:  # outside: the closest box point is at that distance
+            gap = np.linalg.norm(box_point_closest(T, h, p) - p)
+            assert gap == pytest.approx(d[j] + rb[j], abs=1e-6)
+    assert (d < 0).any()
+    assert (d > 0).any()
