@@ -19,11 +19,20 @@ per-sample distances:
 Every test is a lower bound on the distance from any surface sample of the
 link to capsule ``k``, so a pair it rejects (bound > ``d_th``) has Φ = 0 for
 every sample: culling never changes the result (``broad_phase=False``
-evaluates every pair; the sums are bit-identical). Then, for each surviving
-pair, the link's surface samples (padded to a multiple of 4 with far-away
-points that add exactly 0) run through a branch-free, SIMD-vectorised loop:
-signed point-capsule distance, then Φ with cos replaced by a
-1e-14-accurate polynomial.
+evaluates every pair; the sums agree to rounding, ~1e-15 relative).
+
+The culling marks, per (capsule ``k``, step ``i``), which links survive.
+Then each pair that survives for at least one link runs through two long,
+branch-free, SIMD-vectorised loops over the surface samples of its
+surviving links (contiguous runs of links, the samples of all links of the
+configuration in one structure-of-arrays scratch; the whole arm, 98
+samples, when nothing is culled): the squared point-capsule distance in
+expanded form (``|p - a|^2 = |p|^2 - 2 p.a + |a|^2`` and the axial
+coordinate ``p.v/|v|^2 - a.v/|v|^2`` with every pair constant precomputed,
+coordinates relative to a field origin near the people so the expansion
+does not lose digits), its square root minus the radius, then Φ with cos
+replaced by a 1e-14-accurate polynomial, summed. The pair's sum times
+``w_i`` goes to step ``i``; the total is summed pair by pair.
 
 Everything that does not depend on ``q`` (capsule axes, reciprocal squared
 lengths, per-step and horizon bounds with ``d_th`` folded in) is packed once
@@ -70,11 +79,6 @@ _COS_C = (
     -1.101374547118894e-11,
 )
 
-#: Padding samples sit here (m): farther than any d_th from any person, so
-#: each adds exactly Φ = 0.
-_FAR_M = 1.0e6
-#: Samples per link are padded to a multiple of this (SIMD width).
-_PAD = 4
 #: Configurations per parallel work item.
 _CHUNK = 32
 #: Batches below this size always run serially (thread wake-up dominates).
@@ -99,9 +103,11 @@ def prepare(h, d_th):
     1/|axis|^2, radius, bounding-sphere centre, sphere radius + d_th,
     radius + d_th), ``hk (12, K)`` horizon bounds (horizon sphere centre
     and radius + d_th; swept-capsule axis start, vector, 1/|vector|^2,
-    radius + d_th) and ``kc (8,)`` the Φ polynomial (:func:`phi_coefficients`).
+    radius + d_th), ``kc (8,)`` the Φ polynomial (:func:`phi_coefficients`),
+    ``pr (K * S, 10)`` and ``org (3,)`` the pair records of the distance
+    loop (:func:`_pair_records`).
     """
-    cache = getattr(h, "_nb2", None)
+    cache = getattr(h, "_nb3", None)
     if cache is not None and cache[0] == d_th:
         return cache[1:]
     hu = h.b - h.a
@@ -128,8 +134,35 @@ def prepare(h, d_th):
         ).T
     )
     kc = phi_coefficients(d_th)
-    object.__setattr__(h, "_nb2", (d_th, hs, hk, kc))
-    return hs, hk, kc
+    pr, org = _pair_records(h)
+    object.__setattr__(h, "_nb3", (d_th, hs, hk, kc, pr, org))
+    return hs, hk, kc, pr, org
+
+
+def _pair_records(h):
+    """``(K * S, 10)`` per-(capsule, step) constants of the expanded distance, and the origin.
+
+    Row ``k * S + s``, with ``a`` the axis start relative to ``org`` (the
+    mean capsule centre, metres), ``v`` the axis vector and ``inv`` =
+    1/|v|^2 (0 for a point): ``-2 a`` (3), ``|a|^2``, ``v inv`` (3),
+    ``a.v inv``, ``|v|^2``, radius. For a sample ``p`` (relative to
+    ``org``): ``|p - a|^2 = |p|^2 + p.(-2a) + |a|^2`` and the axial
+    coordinate ``t = p.(v inv) - a.v inv``.
+    """
+    org = h.sc.reshape(-1, 3).mean(axis=0)
+    a = h.a - org  # (S, K, 3)
+    v = h.b - h.a
+    len2 = np.sum(v * v, axis=-1)
+    ok = len2 > SEG_EPS_M2
+    inv = np.where(ok, 1.0 / np.where(ok, len2, 1.0), 0.0)
+    vi = v * inv[..., None]
+    rec = np.concatenate(
+        [-2.0 * a, np.sum(a * a, axis=-1)[..., None], vi, np.sum(a * vi, axis=-1)[..., None],
+         len2[..., None], h.r[..., None]],
+        axis=-1,
+    )  # fmt: skip
+    pr = np.ascontiguousarray(np.transpose(rec, (1, 0, 2)).reshape(-1, 10))
+    return pr, np.ascontiguousarray(org)
 
 
 @njit(cache=True, inline="always")
@@ -182,10 +215,11 @@ def _seg_seg_d2(p1x, p1y, p1z, d1x, d1y, d1z, inv_a, p2x, p2y, p2z, d2x, d2y, d2
 
 
 @njit(cache=True, inline="always")
-def _link_samples(caps, bi, li, r, pattern, sx, sy, sz):
-    """Surface samples of link ``li`` of config ``bi`` into ``sx, sy, sz[:P]``.
+def _link_samples(caps, bi, li, r, pattern, org, j0, sx, sy, sz, s2):
+    """Surface samples of link ``li`` of config ``bi`` into ``sx, sy, sz[j0:j0 + P]``.
 
-    Same construction as :func:`hrc_ompl.risk.config.surface_samples`.
+    Same construction as :func:`hrc_ompl.risk.config.surface_samples`,
+    relative to ``org`` (m); ``s2`` gets the squared norms.
     """
     h1x, h1y, h1z = _H1
     h2x, h2y, h2z = _H2
@@ -207,9 +241,13 @@ def _link_samples(caps, bi, li, r, pattern, sx, sy, sz):
     e2x, e2y, e2z = uy * e1z - uz * e1y, uz * e1x - ux * e1z, ux * e1y - uy * e1x
     for pj in range(pattern.shape[0]):
         t, c, s, w = pattern[pj, 0], pattern[pj, 1], pattern[pj, 2], pattern[pj, 3]
-        sx[pj] = ax + t * vx + r * (c * e1x + s * e2x + w * ux)
-        sy[pj] = ay + t * vy + r * (c * e1y + s * e2y + w * uy)
-        sz[pj] = az + t * vz + r * (c * e1z + s * e2z + w * uz)
+        x = ax + t * vx + r * (c * e1x + s * e2x + w * ux) - org[0]
+        y = ay + t * vy + r * (c * e1y + s * e2y + w * uy) - org[1]
+        z = az + t * vz + r * (c * e1z + s * e2z + w * uz) - org[2]
+        sx[j0 + pj] = x
+        sy[j0 + pj] = y
+        sz[j0 + pj] = z
+        s2[j0 + pj] = x * x + y * y + z * z
 
 
 def phi_coefficients(d_th):
@@ -222,76 +260,65 @@ def phi_coefficients(d_th):
 
 
 @njit(cache=True, fastmath=True, error_model="numpy", inline="always")
-def _phi_sum(px, py, pz, ax, ay, az, vx, vy, vz, inv, r, d_th, k0, k1, k2, k3, k4, k5, k6, k7,
-             buf):  # fmt: skip
-    """``Σ_j Φ(d_j)`` over the (padded) samples ``p_j`` against one human capsule.
+def _pair_sum(px, py, pz, p2, n, pr, t, d_th, kc, buf):
+    """``Σ_j Φ(d_j)`` over samples ``0 <= j < n`` against pair record ``pr[t]``.
 
-    Two branch-free loops (distances, then Φ) that LLVM vectorises; the
-    split keeps the slow square roots and the polynomial in separate
-    pipelines. ``k0..k7`` are :func:`phi_coefficients`; the polynomial is
-    evaluated at ``min(d², d_th²)`` (so it stays finite for far samples) and
+    Two branch-free loops that LLVM vectorises (distances into ``buf``,
+    then Φ): the split keeps the register pressure of each loop low. The
+    squared distance uses the expanded form of :func:`_pair_records`
+    (clamped at 0 against rounding); Φ is the polynomial
+    :func:`phi_coefficients` at ``min(d², d_th²)`` (finite for far samples)
     replaced by 0 (``d >= d_th``) or 2 (``d < 0``) with selects. Every
     input is finite (checked at the API edge), so the fastmath
-    no-NaN/no-inf assumptions hold.
+    no-NaN/no-inf assumptions hold. Inlined (numba IR level) into
+    :func:`_live_pairs`, which must be compiled with fastmath too (numba
+    would compile it with the caller's flags, and strict flags vectorise
+    neither loop). The sample arrays start at the run's first sample (an
+    offset index ``px[j0 + j]`` vectorises much worse).
     """
-    n = px.shape[0]
+    qx, qy, qz, c0 = pr[t, 0], pr[t, 1], pr[t, 2], pr[t, 3]
+    vx, vy, vz, c1 = pr[t, 4], pr[t, 5], pr[t, 6], pr[t, 7]
+    ll, r = pr[t, 8], pr[t, 9]
+    for i in range(n):
+        x, y, z = px[i], py[i], pz[i]
+        s1 = x * qx + y * qy + z * qz + (p2[i] + c0)
+        tr = x * vx + y * vy + z * vz - c1
+        tc = min(max(tr, 0.0), 1.0)
+        e2 = max(s1 + ll * tc * (tc - 2.0 * tr), 0.0)
+        buf[i] = math.sqrt(e2) - r
+    k0, k1, k2, k3, k4, k5, k6, k7 = kc[0], kc[1], kc[2], kc[3], kc[4], kc[5], kc[6], kc[7]
     d_th2 = d_th * d_th
-    for j in range(n):
-        wx = px[j] - ax
-        wy = py[j] - ay
-        wz = pz[j] - az
-        t = min(max((wx * vx + wy * vy + wz * vz) * inv, 0.0), 1.0)
-        ex = wx - t * vx
-        ey = wy - t * vy
-        ez = wz - t * vz
-        buf[j] = math.sqrt(ex * ex + ey * ey + ez * ez) - r
     acc = 0.0
-    for j in range(n):
-        d = buf[j]
+    for i in range(n):
+        d = buf[i]
         x2 = min(d * d, d_th2)
-        v = k0 + x2 * (k1 + x2 * (k2 + x2 * (k3 + x2 * (k4 + x2 * (
-            k5 + x2 * (k6 + x2 * k7))))))  # fmt: skip
+        v = k0 + x2 * (k1 + x2 * (k2 + x2 * (k3 + x2 * (k4 + x2 * (k5 + x2 * (
+            k6 + x2 * k7))))))  # fmt: skip
         v = v if d < d_th else 0.0
-        v = PHI_OVERLAP if d < 0.0 else v
-        acc += v
+        acc += PHI_OVERLAP if d < 0.0 else v
     return acc
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
-def _link_phi(px, py, pz, hs, kk, ss, m, w, d_th, kc, buf, out, bi, run, lim_exit):
-    """Add the ``m`` surviving (capsule ``kk``, step ``ss``) pairs of one link into ``out[bi]``.
-
-    Returns the running total and whether it reached ``lim_exit``.
-    """
-    k0, k1, k2, k3, k4, k5, k6, k7 = kc[0], kc[1], kc[2], kc[3], kc[4], kc[5], kc[6], kc[7]
-    for t in range(m):
-        k = kk[t]
-        s = ss[t]
-        acc = _phi_sum(px, py, pz, hs[k, _AX, s], hs[k, _AY, s], hs[k, _AZ, s],
-                       hs[k, _VX, s], hs[k, _VY, s], hs[k, _VZ, s], hs[k, _INV, s],
-                       hs[k, _R, s], d_th, k0, k1, k2, k3, k4, k5, k6, k7, buf)  # fmt: skip
-        v = w[s] * acc
-        out[bi, s] += v
-        run += v
-        if run >= lim_exit:
-            return run, True
-    return run, False
-
-
 @njit(cache=True, error_model="numpy")
-def _one_config(caps, bi, rrad, pattern, hs, hk, w, d_th, kc, s_lo, s_hi, broad, lim_exit, out,
-                kl, kk, ss, px, py, pz, buf):  # fmt: skip
+def _one_config(caps, bi, rrad, pattern, hs, hk, pr, org, w, d_th, kc, s_lo, s_hi, broad,
+                lim_exit, out, kl, live, n_live, used, px, py, pz, p2, buf):  # fmt: skip
     """Risk of config ``bi`` for steps ``s_lo <= s < s_hi``, added into ``out[bi]``.
 
-    Returns ``(run, early)``: the running total ``Σ_s out[bi, s]`` (summed
-    pair by pair) and whether it stopped because ``run >= lim_exit`` (every
-    term is >= 0, so the partial sum already proves the total is at least
-    that).
+    Culling marks ``live[k * S + s, l]`` for every (capsule, step, link)
+    that can contribute; then each live pair sums Φ over the samples of its
+    live links (runs of consecutive links are one loop). Returns ``(run,
+    early)``: the running total ``Σ_s out[bi, s]`` (summed pair by pair) and
+    whether it stopped because ``run >= lim_exit`` (every term is >= 0, so
+    the partial sum already proves the total is at least that).
     """
     n_l = caps.shape[1]
     n_k = hs.shape[0]
-    run = 0.0
+    n_s = hs.shape[2]
+    n_p = pattern.shape[0]
+    for t in range(n_k * n_s):
+        n_live[t] = 0
     for li in range(n_l):
+        used[li] = False
         ax, ay, az = caps[bi, li, 0, 0], caps[bi, li, 0, 1], caps[bi, li, 0, 2]
         dx = caps[bi, li, 1, 0] - ax
         dy = caps[bi, li, 1, 1] - ay
@@ -301,7 +328,6 @@ def _one_config(caps, bi, rrad, pattern, hs, hk, w, d_th, kc, s_lo, s_hi, broad,
         la = dx * dx + dy * dy + dz * dz
         inv_a = 1.0 / la if la > SEG_EPS_M2 else 0.0
         lr = 0.5 * math.sqrt(la) + rl
-        m = 0
         if broad:
             nk = 0
             for k in range(n_k):  # horizon sphere, then swept capsule
@@ -333,57 +359,95 @@ def _one_config(caps, bi, rrad, pattern, hs, hk, w, d_th, kc, s_lo, s_hi, broad,
                                          hs[k, _INV, s])  # fmt: skip
                         if d2 > lim * lim:
                             continue
-                    kk[m] = k
-                    ss[m] = s
-                    m += 1
+                    t = k * n_s + s
+                    live[t, n_live[t]] = li
+                    n_live[t] += 1
+                    used[li] = True
         else:
             for k in range(n_k):
                 for s in range(s_lo, s_hi):
-                    kk[m] = k
-                    ss[m] = s
-                    m += 1
-        if m == 0:
-            continue
-        _link_samples(caps, bi, li, rl, pattern, px, py, pz)
-        run, early = _link_phi(px, py, pz, hs, kk, ss, m, w, d_th, kc, buf, out, bi, run,
-                               lim_exit)  # fmt: skip
-        if early:
-            return run, True
+                    t = k * n_s + s
+                    live[t, n_live[t]] = li
+                    n_live[t] += 1
+            used[li] = True
+        if used[li]:
+            _link_samples(caps, bi, li, rl, pattern, org, li * n_p, px, py, pz, p2)
+    return _live_pairs(px, py, pz, p2, buf, pr, live, n_live, w, d_th, kc, n_k, n_s, n_p, s_lo,
+                       s_hi, out, bi, lim_exit)  # fmt: skip
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _live_pairs(px, py, pz, p2, buf, pr, live, n_live, w, d_th, kc, n_k, n_s, n_p, s_lo, s_hi,
+                out, bi, lim_exit):  # fmt: skip
+    """Add each live (capsule, step) pair's ``w_s Σ_j Φ`` to ``out[bi, s]`` (:func:`_one_config`).
+
+    One call per configuration (a call per pair would pay numba's
+    reference counting of the array arguments every time).
+    """
+    run = 0.0
+    for k in range(n_k):
+        for s in range(s_lo, s_hi):
+            t = k * n_s + s
+            m = n_live[t]
+            if m == 0:
+                continue
+            acc = 0.0
+            i = 0
+            while i < m:  # runs of consecutive live links
+                l0 = live[t, i]
+                i += 1
+                while i < m and live[t, i] == live[t, i - 1] + 1:
+                    i += 1
+                n = (live[t, i - 1] + 1 - l0) * n_p
+                if l0 == 0:  # (the whole arm when nothing is culled)
+                    acc += _pair_sum(px, py, pz, p2, n, pr, t, d_th, kc, buf)
+                else:
+                    j0 = l0 * n_p
+                    acc += _pair_sum(px[j0:], py[j0:], pz[j0:], p2[j0:], n, pr, t, d_th, kc, buf)
+            v = w[s] * acc
+            out[bi, s] += v
+            run += v
+            if run >= lim_exit:
+                return run, True
     return run, False
 
 
 @njit(cache=True, inline="always")
-def _scratch(n_k, n_s, n_pp, n_p):
+def _scratch(n_k, n_s, n_l, n_p):
     kl = np.empty(n_k, dtype=np.int64)
-    kk = np.empty(n_s * n_k, dtype=np.int64)
-    ss = np.empty(n_s * n_k, dtype=np.int64)
-    px = np.full(n_pp, _FAR_M)
-    py = np.full(n_pp, _FAR_M)
-    pz = np.full(n_pp, _FAR_M)
-    buf = np.empty(n_pp)
-    return kl, kk, ss, px, py, pz, buf
+    live = np.empty((n_k * n_s, n_l), dtype=np.int64)
+    n_live = np.zeros(n_k * n_s, dtype=np.int64)
+    used = np.zeros(n_l, dtype=np.bool_)
+    n = n_l * n_p
+    px = np.zeros(n)
+    py = np.zeros(n)
+    pz = np.zeros(n)
+    p2 = np.zeros(n)
+    buf = np.empty(n)
+    return kl, live, n_live, used, px, py, pz, p2, buf
 
 
 @njit(cache=True)
-def _kernel(caps, rrad, pattern, hs, hk, w, d_th, kc, steps, broad, lim_exit, n_pp, out, tot,
+def _kernel(caps, rrad, pattern, hs, hk, pr, org, w, d_th, kc, steps, broad, lim_exit, out, tot,
             early):  # fmt: skip
     """Serial kernel over all configurations (see :func:`_one_config`)."""
     n_k, _, n_s = hs.shape
-    kl, kk, ss, px, py, pz, buf = _scratch(n_k, n_s, n_pp, pattern.shape[0])
+    kl, live, n_live, used, px, py, pz, p2, buf = _scratch(n_k, n_s, caps.shape[1],
+                                                           pattern.shape[0])  # fmt: skip
     use_steps = steps.shape[0] > 0
     for bi in range(caps.shape[0]):
         s_lo, s_hi = 0, n_s
         if use_steps:
             s_lo = steps[bi]
             s_hi = s_lo + 1
-        tot[bi], early[bi] = _one_config(caps, bi, rrad, pattern, hs, hk, w, d_th, kc, s_lo,
-                                         s_hi, broad, lim_exit, out, kl, kk, ss, px, py, pz,
-                                         buf)  # fmt: skip
+        tot[bi], early[bi] = _one_config(caps, bi, rrad, pattern, hs, hk, pr, org, w, d_th, kc,
+                                         s_lo, s_hi, broad, lim_exit, out, kl, live, n_live,
+                                         used, px, py, pz, p2, buf)  # fmt: skip
 
 
 @njit(cache=True, parallel=True)
-def _kernel_parallel(caps, rrad, pattern, hs, hk, w, d_th, kc, steps, broad, lim_exit, n_pp, out,
-                     tot, early):  # fmt: skip
+def _kernel_parallel(caps, rrad, pattern, hs, hk, pr, org, w, d_th, kc, steps, broad, lim_exit,
+                     out, tot, early):  # fmt: skip
     """:func:`_kernel` with chunks of configurations spread over numba's threads.
 
     Each configuration is computed by one thread with the same code as the
@@ -394,15 +458,16 @@ def _kernel_parallel(caps, rrad, pattern, hs, hk, w, d_th, kc, steps, broad, lim
     use_steps = steps.shape[0] > 0
     n_chunks = (n_b + _CHUNK - 1) // _CHUNK
     for ci in prange(n_chunks):
-        kl, kk, ss, px, py, pz, buf = _scratch(n_k, n_s, n_pp, pattern.shape[0])
+        kl, live, n_live, used, px, py, pz, p2, buf = _scratch(n_k, n_s, caps.shape[1],
+                                                               pattern.shape[0])  # fmt: skip
         for bi in range(ci * _CHUNK, min(n_b, (ci + 1) * _CHUNK)):
             s_lo, s_hi = 0, n_s
             if use_steps:
                 s_lo = steps[bi]
                 s_hi = s_lo + 1
-            tot[bi], early[bi] = _one_config(caps, bi, rrad, pattern, hs, hk, w, d_th, kc, s_lo,
-                                             s_hi, broad, lim_exit, out, kl, kk, ss, px, py, pz,
-                                             buf)  # fmt: skip
+            tot[bi], early[bi] = _one_config(caps, bi, rrad, pattern, hs, hk, pr, org, w, d_th,
+                                             kc, s_lo, s_hi, broad, lim_exit, out, kl, live,
+                                             n_live, used, px, py, pz, p2, buf)  # fmt: skip
 
 
 _NO_STEPS = np.zeros(0, dtype=np.int64)
@@ -445,12 +510,11 @@ def evaluate(caps, rrad, pattern, h, d_th, steps=None, broad=True, parallel=Fals
     the others ``tot >= limit`` decides.
     """
     d_th = float(d_th)
-    hs, hk, kc = prepare(h, d_th)
+    hs, hk, kc, pr, org = prepare(h, d_th)
     n_b = caps.shape[0]
     out = np.zeros((n_b, hs.shape[2]))
     tot = np.empty(n_b)
     early = np.empty(n_b, dtype=np.bool_)
-    n_pp = -(-pattern.shape[0] // _PAD) * _PAD
     if limit is None:
         lim_exit = _NO_LIMIT
     else:
@@ -462,7 +526,24 @@ def evaluate(caps, rrad, pattern, h, d_th, steps=None, broad=True, parallel=Fals
         fn = _kernel_parallel
     else:
         fn = _kernel
-    fn(caps, rrad, pattern, hs, hk, h.w, d_th, kc, st, bool(broad), lim_exit, n_pp, out, tot, early)
+    fn(
+        caps,
+        rrad,
+        pattern,
+        hs,
+        hk,
+        pr,
+        org,
+        h.w,
+        d_th,
+        kc,
+        st,
+        bool(broad),
+        lim_exit,
+        out,
+        tot,
+        early,
+    )
     return out, tot, early
 
 

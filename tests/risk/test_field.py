@@ -85,11 +85,10 @@ def test_broad_phase_on_equals_off(robot, rng, backend):
     q = rng.uniform(-np.pi, np.pi, (200 if backend == "numba" else 100, 6))
     on = RiskField(robot, people, RiskConfig(backend=backend, broad_phase=True), **kw)
     off = RiskField(robot, people, RiskConfig(backend=backend, broad_phase=False), **kw)
-    if backend == "numba":  # a culled pair would have added exactly 0.0
-        np.testing.assert_array_equal(on.per_step(q), off.per_step(q))
-        np.testing.assert_array_equal(on.total(q), off.total(q))
-    else:
-        np.testing.assert_allclose(on.per_step(q), off.per_step(q), rtol=1e-12, atol=1e-12)
+    # a culled (link, pair) adds exactly 0.0; the numba kernel sums a pair's live
+    # links run by run, so only the association of the sum (rounding) may differ
+    np.testing.assert_allclose(on.per_step(q), off.per_step(q), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(on.total(q), off.total(q), rtol=1e-12, atol=1e-12)
 
 
 def test_culling_is_exact_when_the_person_wraps_the_arm(robot, rng):
@@ -102,7 +101,7 @@ def test_culling_is_exact_when_the_person_wraps_the_arm(robot, rng):
     on = RiskField(robot, wrap)
     off = RiskField(robot, wrap, RiskConfig(broad_phase=False))
     ref = RiskField(robot, wrap, RiskConfig(backend="numpy"))
-    np.testing.assert_array_equal(on.per_step(q), off.per_step(q))
+    np.testing.assert_allclose(on.per_step(q), off.per_step(q), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(on.per_step(q), ref.per_step(q), rtol=1e-9, atol=1e-6)
     assert np.all(on.total(q) > 20.0)
 
