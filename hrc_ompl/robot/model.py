@@ -12,6 +12,7 @@ poses are 4x4 world-from-frame transforms (m, rad).
 from __future__ import annotations
 
 import logging
+import math
 from importlib import resources
 from pathlib import Path
 
@@ -165,6 +166,15 @@ class RobotModel:
 
     # -------------------------------------------------------------- inputs
     def _q(self, q: ArrayLike) -> NDArray[np.float64]:
+        if (
+            type(q) is np.ndarray
+            and q.dtype == np.float64
+            and q.ndim == 2
+            and q.shape[1] == self.dof
+            and q.flags.c_contiguous
+            and math.isfinite(q.sum())
+        ):
+            return q  # already a finite (B, n) batch: the planners' hot path skips as_batch
         arr, _ = as_batch(q, "q", self.dof)
         return np.ascontiguousarray(arr)
 

@@ -78,6 +78,36 @@ def prefix_one(free, risk, lo, n, u0, tau, escape, rise):
     return stop
 
 
+#: ``max_points`` meaning "no cap".
+NO_CAP = 1 << 62
+
+
+@njit(cache=True)
+def subdivide(q1, q2, periodic, lever, step_m, cap):
+    """Wrapped steps ``d (E, n)``, sub-segment counts ``m (E,)`` and kept points ``keep (E,)``.
+
+    ``d = q2 - q1`` wrapped into [-π, π] on periodic joints; ``m = max(1,
+    ceil(Σ_j L_j |d_j| / step_m - 1e-12))`` (:meth:`EdgeResolution.segments`);
+    ``keep = min(m, cap)``.
+    """
+    n_e, n = q1.shape
+    d = np.empty((n_e, n))
+    m = np.empty(n_e, np.int64)
+    keep = np.empty(n_e, np.int64)
+    for e in range(n_e):
+        motion = 0.0
+        for j in range(n):
+            x = q2[e, j] - q1[e, j]
+            if periodic[j]:
+                x = x - TWO_PI * np.round(x / TWO_PI)
+            d[e, j] = x
+            motion += abs(x) * lever[j]
+        k = np.int64(math.ceil(motion / step_m - 1e-12))
+        m[e] = max(1, k)
+        keep[e] = min(m[e], cap[e])
+    return d, m, keep
+
+
 @njit(cache=True)
 def interpolate(q1, q2, d, m, keep, periodic):
     """Checked points of segments ``q1 -> q1 + d`` (``d`` already wrapped).
@@ -313,9 +343,9 @@ def warm_up() -> None:
         return
     q1 = np.zeros((2, 6))
     q2 = np.full((2, 6), 0.5)
-    m = np.array([10, 3], np.int64)
     per = np.ones(6, np.bool_)
-    pts, off = interpolate(q1, q2, q2 - q1, m, m.copy(), per)
+    d, m, keep = subdivide(q1, q2, per, np.ones(6), 0.05, np.full(2, NO_CAP, np.int64))
+    pts, off = interpolate(q1, q2, d, m, keep, per)
     counts = np.diff(off)
     b = np.ones(2, np.bool_)
     u0 = np.zeros(2)

@@ -63,6 +63,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hrc_ompl._checks import as_batch, require_positive
 from hrc_ompl.errors import InputError
+from hrc_ompl.validity import _fused
 from hrc_ompl.validity import _segment_kernels as _sk
 
 __all__ = [
@@ -194,6 +195,14 @@ class EdgeResolution:
         arms = np.asarray(self.lever_arms_m)
         return np.where(arms > 0, self.step_m / np.maximum(arms, 1e-300), np.inf)
 
+    def _kernel_args(self) -> tuple[NDArray[np.float64], float]:
+        """``(lever_arms (n,), step_m)`` for the compiled :func:`segment_points`."""
+        arr = self.__dict__.get("_lever")
+        if arr is None:
+            arr = np.array(self.lever_arms_m, dtype=np.float64)
+            object.__setattr__(self, "_lever", arr)
+        return arr, float(self.step_m)
+
     def segments(self, dq: ArrayLike) -> NDArray[np.int64]:
         """Number of sub-segments ``m >= 1`` for joint steps ``dq (E, n)`` (rad)."""
         d = np.abs(np.asarray(dq, dtype=np.float64))
@@ -267,10 +276,15 @@ class StateEvaluator:
             collision_margin_m, "collision_margin_m", allow_zero=True
         )
         self.field = None
+        self._grown: dict[float, object] = {}  # margin -> grown-workcell checker (hot path)
+        self._bounds = None  # (bounded, lower, upper) arrays of the compiled path
+        self._ctx_cache = None  # (key, field, kernel arrays) of the compiled path
         self.set_field(field)
         self.n_states = 0
         self.n_calls = 0
         _sk.warm_up()  # compile here, never inside a planner's time limit
+        if self._shared_fk:
+            _fused.warm_up(self)
 
     def set_field(self, field) -> None:
         """Swap the risk field (a new forecast) without rebuilding anything else."""
@@ -306,6 +320,37 @@ class StateEvaluator:
             )
         except Exception:  # a field of another kind: no shared FK
             return False
+
+    def fused_context(self, margins: NDArray[np.float64]):
+        """Kernel arrays for one compiled :func:`check_segments` call, or None.
+
+        None when this evaluator cannot be reproduced exactly by the compiled
+        path (:mod:`hrc_ompl.validity._fused`); ``margins`` ``(E,)`` are the
+        segments' collision margins.
+        """
+        if not self._shared_fk:
+            return None
+        pos = margins[margins > 0.0]
+        m_pos = float(pos[0]) if len(pos) else 0.0
+        if len(pos) > 1 and not np.all(pos == m_pos):
+            return None  # two positive margins: no single grown workcell
+        key = (id(self.field), m_pos)
+        cached = self._ctx_cache
+        if cached is not None and cached[0] == key and cached[1] is self.field:
+            arrays = cached[2]
+        else:
+            arrays = _fused.context(self, m_pos)
+            self._ctx_cache = (key, self.field, arrays)
+        if arrays is None:
+            return None
+        ctx = ((margins > 0.0).astype(np.int64),) + arrays
+        if self._bounds is None:
+            bounded = np.array(~self.periodic)
+            lower = np.full(self.dim, -np.inf) if self.lower is None else self.lower.copy()
+            upper = np.full(self.dim, np.inf) if self.upper is None else self.upper.copy()
+            self._bounds = (bounded, np.ascontiguousarray(lower, dtype=np.float64),
+                            np.ascontiguousarray(upper, dtype=np.float64))  # fmt: skip
+        return ctx + self._bounds
 
     def point_capsules(self, q: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """``(B, L, 2, 3)`` robot capsules of ``q (B, n)`` for :meth:`free_margins` and
@@ -453,6 +498,15 @@ class StateEvaluator:
         """
         self.n_calls += 1
         free = self._in_bounds(q)
+        if caps is not None and len(q) and free.all():
+            # the hot path (check_segments): one margin, capsules given
+            m0 = float(margins[0])
+            if np.all(margins == m0):
+                ck = self.checker if m0 <= 0.0 else self._grown.get(m0)
+                if ck is None and m0 > 0.0:
+                    ck = self._grown[m0] = self._margin_checker(m0)
+                if ck is not None:
+                    return ~ck.in_collision_capsules(caps)
         if free.all():
             return self._margin_clear(q, margins, caps)
         if free.any():
@@ -713,6 +767,19 @@ def check_segments(
     co = per_segment(complete_only, bool)
     pts, off, m = segment_points(a, b, resolution, evaluator.periodic, max_points=max_points)
     n_p = len(pts)
+    stride = max(1, int(stride))
+    fused = getattr(evaluator, "fused_context", None)
+    ctx = fused(mg) if fused is not None and n_p and math.isfinite(pts.sum()) else None
+    if ctx is not None:
+        # the whole staged check in one compiled call (same stages, same results)
+        sel, fk, col0, col1, rk, bounded, lower, upper = ctx
+        free, risk, prefix, n_risk = _fused.check(
+            pts, off, u0a, thr, esc, ris, co, st, bool(fine), stride, sel, bounded, lower, upper,
+            fk, col0, col1, rk,
+        )  # fmt: skip
+        evaluator.n_calls += 1
+        evaluator.n_states += int(n_risk)
+        return SegmentCheck(pts, off, m, free, risk, prefix)
     # one FK pass for every check of these points, where the evaluator can share it
     share = getattr(evaluator, "point_capsules", None)
     caps = share(pts) if share is not None and n_p and math.isfinite(pts.sum()) else None
@@ -747,7 +814,7 @@ def check_segments(
         free[idx1] = free_of(idx1, np.repeat(mg, counts)[idx1])
     lim = _sk.collision_limits(free, off, alive, cap, co, counts)
     # stage 2: coarse risk (every stride-th point and the last before the cut)
-    coarse, coff, idx2 = _sk.coarse_points(lim, off, max(1, int(stride)), risk)
+    coarse, coff, idx2 = _sk.coarse_points(lim, off, stride, risk)
     if len(idx2):
         risk[idx2] = _risk(evaluator, pts, caps, idx2)
     # stage 3: every point before each segment's first coarse violation
@@ -925,14 +992,19 @@ def segment_points(
     """
     q1 = _writable(q1)
     q2 = _writable(q2)
-    d = q2 - q1
-    d = np.where(periodic, d - TWO_PI * np.round(d / TWO_PI), d)
-    m = resolution.segments(d)
-    keep = m if max_points is None else np.minimum(m, np.asarray(max_points, dtype=np.int64))
+    n_e, n = q1.shape
     # writable copies: numba compiles read-only arrays as another signature
-    keep = np.array(np.broadcast_to(keep, m.shape), dtype=np.int64)
-    per = np.array(np.broadcast_to(np.asarray(periodic, dtype=bool), (q1.shape[1],)))
-    pts, offsets = _sk.interpolate(q1, q2, np.ascontiguousarray(d), m, keep, per)
+    if type(periodic) is np.ndarray and periodic.dtype == np.bool_ and periodic.shape == (n,):
+        per = periodic if periodic.flags.writeable else periodic.copy()
+    else:
+        per = np.array(np.broadcast_to(np.asarray(periodic, dtype=bool), (n,)))
+    if max_points is None:
+        cap = np.full(n_e, _sk.NO_CAP, dtype=np.int64)
+    else:
+        cap = np.array(np.broadcast_to(np.asarray(max_points, dtype=np.int64), (n_e,)))
+    lever, step = resolution._kernel_args()
+    d, m, keep = _sk.subdivide(q1, q2, per, lever, step, cap)
+    pts, offsets = _sk.interpolate(q1, q2, d, m, keep, per)
     return pts, offsets, m
 
 

@@ -73,8 +73,15 @@ def test_segment_points_equal_reference(world, rng):
             np.testing.assert_array_equal(g, w)
 
 
-class _NoSharedFk(StateEvaluator):
-    """The same evaluator without capsule sharing: the reference's call pattern."""
+class _Staged(StateEvaluator):
+    """The same evaluator without the single compiled call: the Python stage driver."""
+
+    def fused_context(self, margins):  # noqa: D102
+        return None
+
+
+class _NoSharedFk(_Staged):
+    """Nor capsule sharing: the reference's call pattern."""
 
     def point_capsules(self, q):  # noqa: D102
         return None
@@ -85,7 +92,9 @@ def test_check_segments_equals_reference(world, rng, fine):
     """Same prefixes, collision flags and evaluated risks as the numpy reference."""
     _, checker, field, res = world
     ev = StateEvaluator(checker, field, collision_margin_m=res.step_m)
+    staged = _Staged(checker, field, collision_margin_m=res.step_m)
     plain = _NoSharedFk(checker, field, collision_margin_m=res.step_m)
+    assert ev.fused_context(np.zeros(2)) is not None, "the compiled path is under test"
     for trial in range(6):
         n_e = int(rng.integers(1, 10))
         a = Q_B + rng.normal(0, 0.4, (n_e, 6))
@@ -102,7 +111,7 @@ def test_check_segments_equals_reference(world, rng, fine):
             fine=fine,
         )
         want = check_segments_reference(plain, a, b, res, **kw)
-        for evaluator in (ev, plain):
+        for evaluator in (ev, staged, plain):
             got = check_segments(evaluator, a, b, res, **kw)
             np.testing.assert_array_equal(got.prefix, want.prefix, err_msg=f"trial {trial}")
             np.testing.assert_array_equal(got.offsets, want.offsets)
@@ -117,3 +126,31 @@ def test_shared_fk_only_for_matching_robot(world):
     assert StateEvaluator(checker, field).point_capsules(Q_B[None]) is not None
     fcl = CollisionChecker(robot, Workcell(), backend="fcl")
     assert StateEvaluator(fcl, field).point_capsules(Q_B[None]) is None
+    assert StateEvaluator(fcl, field).fused_context(np.zeros(1)) is None
+    # two different positive margins: no single grown workcell, the staged driver runs
+    assert StateEvaluator(checker, field).fused_context(np.array([0.01, 0.02])) is None
+
+
+@pytest.mark.parametrize("case", ["no_person", "unknown_person"])
+def test_compiled_check_without_a_known_person(world, rng, case):
+    """No field: risk 0 everywhere checked; an unknown person: +inf, nothing admissible."""
+    robot, checker, _, res = world
+    field = None
+    if case == "unknown_person":
+        pose = np.repeat(neutral_pose((0.9, 0.3), yaw=math.pi)[None], 11, 0)
+        pose[:] = np.nan
+        field = RiskField(robot, pose)
+        assert field.unknown
+    ev = StateEvaluator(checker, field, tau=TAU)
+    staged = _Staged(checker, field, tau=TAU)
+    a = Q_B + rng.normal(0, 0.3, (4, 6))
+    b = Q_B + rng.normal(0, 0.6, (4, 6))
+    got = check_segments(ev, a, b, res)
+    want = check_segments(staged, a, b, res)
+    np.testing.assert_array_equal(got.prefix, want.prefix)
+    np.testing.assert_array_equal(got.risk, want.risk)
+    known = got.risk[~np.isnan(got.risk)]
+    if case == "no_person":
+        assert (known == 0.0).all() and got.prefix.sum() > 0
+    else:
+        assert np.isinf(known).all() and (got.prefix == 0).all()
