@@ -18,9 +18,13 @@ and sensitivity point); :func:`write_report` writes
   ``apf_timeline.png`` (a representative trial, replans marked),
   ``sensitivity.png`` (with ``--sweep``) and ``faults.png`` (with ``--faults``).
 
-Trials whose every clearance breach happened with the arm at rest or
-already stopping (the person walked into its stopping envelope) are
-reported separately and excluded from the clearance target, never dropped.
+Trials in which the person closed the distance at every clearance breach
+(the arm's own motion never brought it closer to the person at a breach
+step, except while finishing a stop that was issued before the breach
+began: the person walked into its stopping envelope; see
+:func:`hrc_ompl.campaign.runner.breach_attribution`) are person-initiated
+intrusions: reported separately and excluded from the clearance target,
+never dropped.
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ _BOOL = (
     "completed",
     "contact",
     "person_intrusion",
+    "person_intrusion_state_rule",
     "clearance_ok",
     "missed_hazard",
     "contact_while_moving",
@@ -76,6 +81,7 @@ _TEXT = frozenset(
         "latency_mode",
         "contact_links",
         "faults_injected",
+        "breach_states",
         "params",
     }
 )
@@ -151,6 +157,7 @@ def _stats(df, details: dict[str, dict]) -> dict:
         "min_clearance_excl_intrusions_m": _f(cl_ok.min()) if len(cl_ok) else None,
         "median_min_clearance_m": _f(cl.median()),
         "intrusion_trials": int(intr.sum()),
+        "intrusion_trials_state_rule": int(_col(df, "person_intrusion_state_rule").sum()),
         "missed_hazards": int(df["missed_hazard"].astype(bool).sum()),
         "clearance_target_met": bool((~df["missed_hazard"].astype(bool)).all()),
         "plan_calls": int(df["plan_calls"].astype(float).sum()),
@@ -203,7 +210,14 @@ def summarize(df, out_dir: str | Path, *, tau: float, d_th_m: float) -> dict:
     """The ``summary.json`` content of a campaign's rows (see the module docstring)."""
     out_dir = Path(out_dir)
     if df.empty:
-        return {"meta": {"trials": 0}, "results": {}, "faults": {}, "sweep": {}, "intrusions": []}
+        return {
+            "meta": {"trials": 0},
+            "results": {},
+            "faults": {},
+            "sweep": {},
+            "intrusions": [],
+            "intrusions_reclassified": [],
+        }
     ok = df[df["status"] == "ok"]
     details = _details(out_dir, ok["trial_id"])
     base = ok[
@@ -271,19 +285,10 @@ def summarize(df, out_dir: str | Path, *, tau: float, d_th_m: float) -> dict:
                 for d in dths
             ]
     intr = ok[ok["person_intrusion"].astype(bool)]
-    intrusions = [
-        {
-            "trial_id": r.trial_id,
-            "scenario": r.scenario,
-            "method": r.method,
-            "fault": r.fault,
-            "seed": int(r.seed),
-            "min_clearance_m": _f(r.min_clearance_m),
-            "breach_s": _f(r.breach_s),
-            "contact": bool(r.contact),
-        }
-        for r in intr.itertuples()
-    ]
+    intrusions = [_intrusion_entry(r) for r in intr.itertuples()]
+    # the earlier, state-based rule's intrusions that the arm-motion rule puts on the arm
+    moved = ok[_col(ok, "person_intrusion_state_rule") & ~ok["person_intrusion"].astype(bool)]
+    reclassified = [_intrusion_entry(r) for r in moved.itertuples()]
     errors = df[df["status"] != "ok"]
     meta = {
         "trials": int(len(ok)),
@@ -302,7 +307,56 @@ def summarize(df, out_dir: str | Path, *, tau: float, d_th_m: float) -> dict:
         "faults": faults,
         "sweep": sweep,
         "intrusions": intrusions,
+        "intrusions_reclassified": reclassified,
     }
+
+
+def _col(df, name: str):
+    """Boolean column ``name`` of ``df`` (all False when an older CSV lacks it)."""
+    import pandas as pd
+
+    if name in df.columns:
+        return df[name].astype(bool)
+    return pd.Series(False, index=df.index)
+
+
+def _intrusion_entry(r: Any) -> dict:
+    """One trial of the intrusion tables (a row of ``itertuples``)."""
+    return {
+        "trial_id": r.trial_id,
+        "scenario": r.scenario,
+        "method": r.method,
+        "fault": r.fault,
+        "seed": int(r.seed),
+        "min_clearance_m": _f(r.min_clearance_m),
+        "breach_s": _f(r.breach_s),
+        "breach_states": str(getattr(r, "breach_states", "") or ""),
+        "arm_closing_max_mps": _f(getattr(r, "breach_arm_closing_max_mps", None)),
+        "person_approach_max_mps": _f(getattr(r, "breach_person_approach_max_mps", None)),
+        "contact": bool(r.contact),
+    }
+
+
+def _intrusion_table(entries: list[dict]) -> str:
+    return _table(
+        ["scenario", "method", "fault", "seed", "min clearance", "state during breach",
+         "arm closing max", "person approach max", "breach", "contact"],
+        [
+            [
+                i["scenario"],
+                i["method"],
+                i["fault"],
+                str(i["seed"]),
+                _fmt(i["min_clearance_m"], " mm", 1e3),
+                i.get("breach_states") or "n/a",
+                _fmt(i.get("arm_closing_max_mps"), " mm/s", 1e3),
+                _fmt(i.get("person_approach_max_mps"), " mm/s", 1e3),
+                _fmt(i["breach_s"], " s"),
+                "yes" if i["contact"] else "no",
+            ]
+            for i in entries
+        ],
+    )  # fmt: skip
 
 
 # ------------------------------------------------------------------ markdown
@@ -530,35 +584,34 @@ def _markdown(summary: dict, df, figures: list[str], command: str | None, wall_s
         out += ["## Per-scenario breakdown", ""]
         for sc in scen:
             out += [f"### {sc}", "", _performance_table(res, sc), "", _planning_table(res, sc), ""]
+    from hrc_ompl.campaign.runner import ARM_CLOSING_MPS
+
     out += [
         "## Person-initiated intrusions",
         "",
-        "Trials in which the person came within the clearance target only while the arm "
-        "was at rest or already stopping (they walked into its stopping envelope); "
-        "excluded from the clearance target, listed here.",
+        "A breach step (clearance below the target) is the arm's doing when the arm's own "
+        "motion over that step, the person held still, closed the exact capsule distance "
+        f"faster than {ARM_CLOSING_MPS * 1e3:g} mm/s — a retreat or detour swinging a link "
+        "closer counts against the arm — unless the arm was finishing a stop (hold) issued "
+        "before that breach began: the person walked into its stopping envelope (ISO/TS "
+        "15066's stopping distance). A trial is person-initiated when no breach step is the "
+        "arm's doing. "
+        "Such trials are excluded from the clearance target and listed here: the monitor "
+        "states seen during the breach, the largest closing speed of the arm's motion "
+        "(at most the threshold here) and of the person's.",
+        "",
+        _intrusion_table(summary["intrusions"]) if summary["intrusions"] else "None.",
         "",
     ]
-    if summary["intrusions"]:
-        out.append(
-            _table(
-                ["scenario", "method", "fault", "seed", "min clearance", "breach", "contact"],
-                [
-                    [
-                        i["scenario"],
-                        i["method"],
-                        i["fault"],
-                        str(i["seed"]),
-                        _fmt(i["min_clearance_m"], " mm", 1e3),
-                        _fmt(i["breach_s"], " s"),
-                        "yes" if i["contact"] else "no",
-                    ]
-                    for i in summary["intrusions"]
-                ],
-            )
-        )
-    else:
-        out.append("None.")
-    out.append("")
+    if summary.get("intrusions_reclassified"):
+        out += [
+            "Person-initiated under the earlier state-based rule (arm at rest or not under a "
+            "nominal/avoid command) but the arm's doing under this rule (counted as missed "
+            "hazards):",
+            "",
+            _intrusion_table(summary["intrusions_reclassified"]),
+            "",
+        ]
     if summary["faults"]:
         out += [
             "## Faults",

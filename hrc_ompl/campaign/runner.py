@@ -83,6 +83,10 @@ CAMPAIGN_COLUMNS: tuple[str, ...] = (
     "latency_mode",
     "clearance_target_m",
     "person_intrusion",
+    "person_intrusion_state_rule",
+    "breach_states",
+    "breach_arm_closing_max_mps",
+    "breach_person_approach_max_mps",
     "clearance_ok",
     "missed_hazard",
     "contact_while_moving",
@@ -121,8 +125,14 @@ FAULT_CAUSES = frozenset(
         "plan rejected at commit",
     }
 )
-#: A joint speed above this (rad/s) means the arm is moving.
+#: A joint speed above this (rad/s) means the arm is moving (the old, state-based rule).
 MOVING_RAD_S = 0.02
+#: A breach step is the arm's doing when the arm's own motion over the step closed
+#: the distance to the person faster than this (m/s); 1 cm/s is far above the
+#: twin's tracking jitter at rest and far below any commanded motion.
+ARM_CLOSING_MPS = 0.01
+#: Monitor states in which the arm is being stopped (decelerating to a hold).
+STOPPING_LABELS = ("hold", "replan")
 
 
 def metric_columns() -> tuple[str, ...]:
@@ -310,22 +320,235 @@ def build_trial(spec: TrialSpec) -> tuple[Any, Any, tuple]:
 
 
 def _state_at(transitions: list[dict], ts: np.ndarray) -> np.ndarray:
+    """Monitor state (``dst`` of the latest transition) at each time of ``ts``."""
+    return _labels_at(transitions, ts, retreats=False)
+
+
+def _labels_at(transitions: list[dict], ts: np.ndarray, *, retreats: bool = True) -> np.ndarray:
+    """Monitor state at each time of ``ts``; ``"retreat"`` for a hold with a retreat under way."""
     times = np.array([tr["t_s"] for tr in transitions], dtype=np.float64)
-    dsts = np.array([tr["dst"] for tr in transitions], dtype=object)
+    labels = []
+    for tr in transitions:
+        lab = str(tr["dst"])
+        if retreats and tr.get("cause") == "retreat":
+            lab = "hold" if str(tr.get("detail", "")).startswith("retreat stopped") else "retreat"
+        labels.append(lab)
+    dsts = np.array(labels, dtype=object)
     idx = np.searchsorted(times, ts + 1e-9, side="right") - 1
+    if not len(dsts):
+        return np.full(len(ts), "nominal", dtype=object)
     return np.where(idx >= 0, dsts[np.clip(idx, 0, None)], "nominal")
 
 
-def outcome_metrics(result: Any, faults: Sequence[Any], clearance_target_m: float) -> dict:
+def _carried_object(log: Any) -> tuple[float, float, np.ndarray, np.ndarray] | None:
+    """``(t_grasp, t_release, flange->object (4, 4), half size (3,))`` of the carried object."""
+    g = (log.extra or {}).get("gripper") or {}
+    size = (log.extra or {}).get("object_size_m")
+    if g.get("grasp_time_s") is None or g.get("grasp_offset") is None or size is None:
+        return None
+    t1 = g.get("release_time_s")
+    return (
+        float(g["grasp_time_s"]),
+        math.inf if t1 is None else float(t1),
+        np.asarray(g["grasp_offset"], dtype=np.float64),
+        np.asarray(size, dtype=np.float64) / 2.0,
+    )
+
+
+def exact_clearance(
+    robot: Any,
+    q: np.ndarray,
+    poses: np.ndarray,
+    *,
+    human: Any = None,
+    carried: np.ndarray | None = None,
+    obj: tuple | None = None,
+) -> np.ndarray:
+    """Exact signed clearance (m) of arm configurations to person poses, pairwise by row.
+
+    The twin's ground-truth geometry: the robot's capsules against the
+    person's 15 capsules (closest pair), and the carried task object (an
+    oriented box rigid on the flange) where ``carried`` is True.
+
+    Parameters
+    ----------
+    robot : UR16e-like
+    q : (N, 6) joint positions (rad).
+    poses : (N, 15, 3) person skeletons (m, world); a row with NaN gives ``+inf``.
+    human : HumanModel, optional (default ``HumanModel()``, the twin's).
+    carried : (N,) bool, optional
+        Rows at which the object rides on the flange (needs ``obj``).
+    obj : tuple, optional
+        ``(t0, t1, flange->object (4, 4), half size (3,))`` (see :func:`_carried_object`).
+
+    Returns
+    -------
+    (N,) float array
+    """
+    from hrc_ompl.human import HumanModel
+    from hrc_ompl.twin._kernels import box_capsule_distances, closest_capsule_pair
+
+    human = human or HumanModel()
+    q = np.asarray(q, dtype=np.float64).reshape(-1, 6)
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 15, 3)
+    if len(q) != len(poses):
+        raise InputError(f"q and poses must have the same length, got {len(q)} and {len(poses)}")
+    out = np.full(len(q), math.inf)
+    if not len(q):
+        return out
+    caps = np.ascontiguousarray(robot.capsules(q), dtype=np.float64)
+    rr = np.ascontiguousarray(robot.capsule_radii, dtype=np.float64)
+    segs, radii = human.capsules(poses)
+    tools = robot.tool_pose(q) if carried is not None and obj is not None else None
+    for i in range(len(q)):
+        if not np.all(np.isfinite(segs[i])):
+            continue
+        hs = np.ascontiguousarray(segs[i])
+        hr = np.ascontiguousarray(radii[i])
+        d = float(closest_capsule_pair(caps[i], rr, hs, hr)[0])
+        if tools is not None and carried[i]:
+            db, _ = box_capsule_distances(np.ascontiguousarray(tools[i] @ obj[2]), obj[3], hs, hr)
+            d = min(d, float(np.min(db)))
+        out[i] = d
+    return out
+
+
+def breach_attribution(
+    log: Any,
+    transitions: list[dict],
+    clearance_target_m: float,
+    *,
+    robot: Any = None,
+    human: Any = None,
+) -> dict[str, Any]:
+    """Who closed the distance at each breach step: the arm's motion or the person's.
+
+    A *breach step* is a logged physics step ``k >= 1`` whose ground-truth
+    clearance is below ``clearance_target_m``. The change of clearance over
+    the step that led to it splits exactly into the arm's part (the arm moved,
+    the person held still) and the person's::
+
+        arm    = d(q_k,   P_{k-1}) - d(q_{k-1}, P_{k-1})
+        person = d(q_k,   P_k)     - d(q_k,     P_{k-1})
+
+    with the exact capsule (and carried-object) distance ``d``
+    (:func:`exact_clearance`). The step is the arm's doing when the arm's
+    closing speed ``-arm / dt`` exceeds :data:`ARM_CLOSING_MPS` (a retreat or
+    detour that swings a link closer counts against the arm), except in the
+    arm's *stopping envelope*: a step of a stop (HOLD/REPLAN, arm being held)
+    that began before the step's breach window did — the remaining motion is
+    the stopping distance, and the person walked into it. Without
+    the person's pose in the log (``log.person`` None) a breach step counts
+    against the arm whenever the arm moves (conservative).
+
+    Returns
+    -------
+    dict
+        ``breach (S,) bool``, ``arm_fault (S,) bool`` (breach steps that are
+        the arm's doing), ``arm_closing_mps`` and ``person_approach_mps``
+        ``(S,)`` (NaN off breach steps), ``labels (S,)`` monitor state per step
+        (``retreat`` for a hold with a retreat under way), ``state_rule_fault
+        (S,) bool`` (the old rule: moving under a NOMINAL/AVOID command).
+    """
+    dt = float(log.dt_s)
+    ts = np.asarray(log.t_s, dtype=np.float64)
+    q = np.asarray(log.q, dtype=np.float64)
+    cl = np.asarray(log.clearance_m, dtype=np.float64)
+    n = len(ts)
+    breach = cl < clearance_target_m
+    qd = np.gradient(q, dt, axis=0) if n > 1 else np.zeros_like(q)
+    moving = np.max(np.abs(qd), axis=1) > MOVING_RAD_S
+    states = _state_at(transitions, ts)
+    state_rule_fault = breach & moving & np.isin(states, ["nominal", "avoid"])
+    arm = np.full(n, math.nan)
+    person = np.full(n, math.nan)
+    ks = np.flatnonzero(breach)
+    ks = ks[ks >= 1]
+    poses = getattr(log, "person", None)
+    if poses is not None and len(ks):
+        if robot is None:
+            robot = _robot_and_checker()[0]
+        poses = np.asarray(poses, dtype=np.float64)
+        obj = _carried_object(log)
+        carried = None
+        if obj is not None:
+            t_prev = ts[ks - 1]
+            carried = (t_prev > obj[0] - 1e-9) & (t_prev < obj[1] + 1e-9)
+            carried = np.concatenate([carried, carried, carried])
+        qq = np.concatenate([q[ks - 1], q[ks], q[ks]])
+        pp = np.concatenate([poses[ks - 1], poses[ks - 1], poses[ks]])
+        d = exact_clearance(robot, qq, pp, human=human, carried=carried, obj=obj)
+        d0, d_arm, d1 = np.split(d, 3)
+        with np.errstate(invalid="ignore"):
+            arm[ks] = (d0 - d_arm) / dt  # closing speed of the arm's motion (m/s)
+            person[ks] = (d_arm - d1) / dt  # approach speed of the person's motion (m/s)
+        arm_fault = np.zeros(n, dtype=bool)
+        arm_fault[ks] = np.nan_to_num(arm[ks], nan=0.0) > ARM_CLOSING_MPS
+    else:
+        arm_fault = breach & moving
+    labels = _labels_at(transitions, ts)
+    # the person walked into the arm's stopping envelope: the arm was already being
+    # stopped (a hold, or a replan with the arm held) when this breach window began,
+    # so its remaining motion is its stopping distance, not a motion it chose
+    envelope = _stopping_envelope(breach, labels)
+    arm_fault &= ~envelope
+    return {
+        "breach": breach,
+        "arm_fault": arm_fault,
+        "stopping_envelope": envelope,
+        "arm_closing_mps": arm,
+        "person_approach_mps": person,
+        "labels": labels,
+        "state_rule_fault": state_rule_fault,
+    }
+
+
+def _stopping_envelope(breach: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Breach steps inside a stop that began before their breach window (``(S,)`` bool).
+
+    A breach window is a run of consecutive breach steps; a stop is a run of
+    :data:`STOPPING_LABELS` states. A step is in the stopping envelope when
+    it is stopping and its stop started strictly before its window did.
+    """
+    n = len(breach)
+    out = np.zeros(n, dtype=bool)
+    stopping = np.isin(labels, STOPPING_LABELS)
+    stop_start = -1
+    window_start = -1
+    for k in range(n):
+        if stopping[k] and (k == 0 or not stopping[k - 1]):
+            stop_start = k
+        if breach[k]:
+            if k == 0 or not breach[k - 1]:
+                window_start = k
+            out[k] = bool(stopping[k]) and stop_start < window_start
+    return out
+
+
+def _nanmax(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(x.max()) if x.size else math.nan
+
+
+def outcome_metrics(
+    result: Any, faults: Sequence[Any], clearance_target_m: float, *, robot: Any = None
+) -> dict:
     """The campaign's derived metrics of one finished trial (see :data:`CAMPAIGN_COLUMNS`).
 
     *Breach*: a physics step with ground-truth clearance below
-    ``clearance_target_m``. A breach is the arm's doing when the arm is
-    moving (joint speed above :data:`MOVING_RAD_S`) under a NOMINAL or AVOID
-    command; otherwise (arm at rest, or already holding/stopping) the person
-    walked into the arm's stopping envelope by themselves. ``person_intrusion``
-    marks a trial whose every breach is of the second kind; such trials are
-    reported separately. ``missed_hazard``: any breach of the first kind.
+    ``clearance_target_m``. A breach step is the arm's doing when the arm's
+    own motion closed the distance to the person over that step (closing
+    speed above :data:`ARM_CLOSING_MPS`, see :func:`breach_attribution`)
+    outside a stop issued before the breach; otherwise the person closed it
+    (they walked or reached into the arm's stopping envelope by themselves).
+    ``person_intrusion`` marks a trial with breaches none of which is the
+    arm's doing; such trials are reported separately. ``missed_hazard``: any
+    breach step that is the arm's doing. ``person_intrusion_state_rule``: the
+    earlier rule (every breach with the arm at rest or not under a
+    NOMINAL/AVOID command), kept for comparison. ``breach_states``: the
+    monitor states seen at breach steps; ``breach_arm_closing_max_mps`` and
+    ``breach_person_approach_max_mps``: the largest closing speeds (m/s) of
+    the arm's and of the person's motion over the breach steps.
     """
     from hrc_ompl.campaign.faults import fault_windows
 
@@ -333,21 +556,24 @@ def outcome_metrics(result: Any, faults: Sequence[Any], clearance_target_m: floa
     out: dict[str, Any] = {}
     if log is not None and len(log.t_s):
         dt = float(log.dt_s)
-        q = np.asarray(log.q)
-        qd = np.gradient(q, dt, axis=0) if len(q) > 1 else np.zeros_like(q)
-        moving = np.max(np.abs(qd), axis=1) > MOVING_RAD_S
-        states = _state_at(result.transitions, np.asarray(log.t_s))
-        driving = np.isin(states, ["nominal", "avoid"])
+        att = breach_attribution(log, result.transitions, clearance_target_m, robot=robot)
         cl = np.asarray(log.clearance_m)
-        breach = cl < clearance_target_m
-        at_fault = breach & moving & driving
+        breach, at_fault = att["breach"], att["arm_fault"]
         out["breach_s"] = float(np.count_nonzero(breach) * dt)
         out["breach_moving_s"] = float(np.count_nonzero(at_fault) * dt)
         out["contact_while_moving"] = bool(np.any(at_fault & (cl <= 0.0)))
         out["person_intrusion"] = bool(breach.any() and not at_fault.any())
+        out["person_intrusion_state_rule"] = bool(
+            breach.any() and not att["state_rule_fault"].any()
+        )
+        out["breach_states"] = "+".join(dict.fromkeys(att["labels"][breach].tolist()))
+        out["breach_arm_closing_max_mps"] = _nanmax(att["arm_closing_mps"][breach])
+        out["breach_person_approach_max_mps"] = _nanmax(att["person_approach_mps"][breach])
     else:
         out.update(breach_s=math.nan, breach_moving_s=math.nan, contact_while_moving=False,
-                   person_intrusion=False)  # fmt: skip
+                   person_intrusion=False, person_intrusion_state_rule=False, breach_states="",
+                   breach_arm_closing_max_mps=math.nan,
+                   breach_person_approach_max_mps=math.nan)  # fmt: skip
     out["missed_hazard"] = bool(out["breach_moving_s"] > 0 or out["contact_while_moving"])
     out["clearance_ok"] = not out["missed_hazard"]
     out["intervened"] = bool(result.holds > 0 or result.replans > 0 or result.protective_stops > 0)
@@ -449,7 +675,7 @@ def execute_trial(spec: TrialSpec) -> dict:
         for k in ("scenario", "method", "seed"):
             summary.pop(k, None)
         row.update(summary)
-        row.update(outcome_metrics(result, faults, spec.clearance_target_m))
+        row.update(outcome_metrics(result, faults, spec.clearance_target_m, robot=robot))
         row["params"] = json.dumps(_jsonable(inst.params), sort_keys=True)
         detail = result.to_dict()
         detail.update(

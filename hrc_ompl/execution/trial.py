@@ -542,6 +542,8 @@ class PickPlaceGripper:
             "max_offset_change_m": self.max_offset_change_m,
             "segment_end_times": list(self.monitor.segment_end_times),
             "object_pose": self.carrier.object_pose().tolist(),
+            # the carried object's pose in the flange frame (4, 4) while carried, else None
+            "grasp_offset": None if self._offset is None else self._offset.tolist(),
         }
 
 
@@ -802,11 +804,12 @@ def run_trial(
             person=track,
             t_max_s=config.t_max_s,
             hooks=hooks,
-            keep_person=monitor.keep_frames,
+            keep_person=True,  # the campaign splits clearance changes into arm vs person
         )
     if gripper is not None:
         gripper.finish(plant.time_s)
         log.extra["gripper"] = gripper.record()
+        log.extra["object_size_m"] = tuple(workcell.task_object.size)
     result = trial_metrics(
         monitor,
         log,

@@ -61,10 +61,9 @@ def test_report_summary_and_figures(tmp_path, far_scene, near_scene):
     assert df["completed"].dtype == bool
 
 
-def test_summary_aggregates_and_separates_intrusions(tmp_path):
-    """Aggregation rules on hand-made rows (no trials run)."""
-    store = CampaignStore(tmp_path)
-    base = dict(
+def _base_row() -> dict:
+    """The columns every hand-made row needs."""
+    return dict(
         status="ok",
         fault="none",
         tau=20.0,
@@ -95,6 +94,12 @@ def test_summary_aggregates_and_separates_intrusions(tmp_path):
         task_time_s=5.0,
         time_to_recover_s=math.nan,
     )
+
+
+def test_summary_aggregates_and_separates_intrusions(tmp_path):
+    """Aggregation rules on hand-made rows (no trials run)."""
+    store = CampaignStore(tmp_path)
+    base = _base_row()
     rows = [
         dict(
             base,
@@ -162,3 +167,41 @@ def test_summary_aggregates_and_separates_intrusions(tmp_path):
     assert pts[0]["intervention_rate"] == 1.0
     assert pts[1]["intervention_rate"] == 0.0
     assert (tmp_path / "sensitivity.png").exists()
+
+
+def test_intrusion_section_lists_the_evidence_and_the_reclassified_trials(tmp_path):
+    """Person-initiated trials and those the arm-motion rule took from the state rule."""
+    store = CampaignStore(tmp_path)
+    common = dict(_base_row(), contact=False, task_time_overhead=0.1, pred_to_act_p95_s=0.02)
+    rows = [
+        dict(common, trial_id="p", seed=0, min_clearance_m=0.2, breach_s=1.2,
+             person_intrusion=True, person_intrusion_state_rule=True, missed_hazard=False,
+             breach_states="hold+replan", breach_arm_closing_max_mps=0.0008,
+             breach_person_approach_max_mps=0.7),
+        dict(common, trial_id="r", seed=1, min_clearance_m=0.16, breach_s=1.3,
+             person_intrusion=False, person_intrusion_state_rule=True, missed_hazard=True,
+             breach_states="retreat", breach_arm_closing_max_mps=0.095,
+             breach_person_approach_max_mps=1.07),
+        dict(common, trial_id="n", seed=2, min_clearance_m=0.4, breach_s=0.0,
+             person_intrusion=False, person_intrusion_state_rule=False, missed_hazard=False),
+    ]  # fmt: skip
+    for r in rows:
+        store.append(r)
+    s = write_report(tmp_path, tau=20.0, d_th_m=0.6)
+    a = s["results"]["ours"]["A"]
+    assert (a["intrusion_trials"], a["intrusion_trials_state_rule"]) == (1, 2)
+    assert a["missed_hazards"] == 1
+    assert a["min_clearance_excl_intrusions_m"] == pytest.approx(0.16)
+    assert [i["trial_id"] for i in s["intrusions"]] == ["p"]
+    assert [i["trial_id"] for i in s["intrusions_reclassified"]] == ["r"]
+    assert s["intrusions"][0]["breach_states"] == "hold+replan"
+    assert s["intrusions"][0]["person_approach_max_mps"] == pytest.approx(0.7)
+    md = (tmp_path / "report.md").read_text()
+    section = md.split("## Person-initiated intrusions")[1].split("\n## ")[0]
+    assert "stopping envelope" in section
+    assert "arm closing max" in section
+    assert "person approach max" in section
+    lines = [ln for ln in section.splitlines() if ln.startswith("| A |")]
+    assert len(lines) == 2
+    assert "| 0 | 200 mm | hold+replan | 0.8 mm/s | 700 mm/s |" in lines[0]
+    assert "| 1 | 160 mm | retreat | 95 mm/s | 1.07e+03 mm/s |" in lines[1]
