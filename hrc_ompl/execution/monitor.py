@@ -1253,12 +1253,7 @@ class ExecutionMonitor:
         limit = np.where(np.arange(ticks) <= near, release, tau)
         bad = np.flatnonzero(~(u_win < limit))
         if len(bad):
-            j = int(bad[0])
-            thr = "release" if j <= near else "tau"
-            why = (
-                f"risk U={u_win[j]:.2f} >= {limit[j]:.3g} ({thr}) at the tick +{j * dt:.1f} s "
-                "against the newest forecast"
-            )
+            why = self._risk_refusal(a, ts, u_win, limit, bad, near, t_start)
             return False, why, u_near, False
         clear_fn = getattr(a.field, "clearance", None)
         if clear_fn is not None:
@@ -1288,12 +1283,58 @@ class ExecutionMonitor:
                     if stop_cl is None
                     else f"a stop from there ends at {stop_cl[k]:.3f} m"
                 )
+                t_k = float(ts[idx[k]])
+                where = (
+                    "the arm still holding"
+                    if t_k < t_start - TIME_EPS
+                    else f"+{t_k - t_start:.1f} s into the candidate"
+                )
                 why = (
-                    f"predicted clearance {cl[k]:.3f} m at +{ts[idx[k]] - a.t:.1f} s, "
+                    f"predicted clearance {cl[k]:.3f} m at +{t_k - a.t:.1f} s ({where}), "
                     f"{stopping}: below floor {cfg.min_clearance_m:g} + band {need_band[k]:g}"
                 )
                 return False, why, u_near, True
         return True, "", u_near, False
+
+    def _risk_refusal(
+        self,
+        a: _Assessment,
+        ts: NDArray,
+        u_win: NDArray,
+        limit: NDArray,
+        bad: NDArray,
+        near: int,
+        t_start: float,
+    ) -> str:
+        """Why :meth:`_check` refused a candidate on risk, in words.
+
+        Names the first failing tick (offset from the assessment, its ``U``
+        against the release threshold or ``tau``), whether the arm is still
+        holding at that tick (the candidate has not started) or how far into
+        the candidate it is, how many ticks fail, the worst one, and the
+        risk the same tick would see if the arm just kept holding: when
+        holding scores as high, the person is coming to the arm and no plan
+        from this hold can pass (see the retreat in the module docstring).
+        """
+        dt, h = self.config.tick_s, self.config.horizon_steps
+        j = int(bad[0])
+        thr = "release" if j <= near else "tau"
+        t_j = float(ts[j])
+        where = (
+            "the arm still holding (candidate not started)"
+            if t_j < t_start - TIME_EPS
+            else f"+{t_j - t_start:.1f} s into the candidate"
+        )
+        worst = int(bad[int(np.argmax(u_win[bad]))])
+        hold_q = self._q_at(ts)
+        hold_u = self._window_risk(a.field, a.t_ref, ts, hold_q, h + 1)[: len(u_win)]
+        return (
+            f"risk U={u_win[j]:.2f} >= {limit[j]:.3g} ({thr}) at the tick +{j * dt:.1f} s "
+            f"against the newest forecast ({where}); {len(bad)} of {len(u_win)} ticks fail, "
+            f"worst U={u_win[worst]:.2f} at +{worst * dt:.1f} s; holding instead: "
+            f"U={hold_u[j]:.2f} at +{j * dt:.1f} s, max {float(np.max(hold_u[: near + 1])):.2f} "
+            f"over the release-band ticks"
+        )
 
     # ------------------------------------------------------------ retreat
 

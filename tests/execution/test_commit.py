@@ -71,6 +71,21 @@ def test_plan_above_the_release_risk_is_not_committed(world):
     assert res.min_clearance_m > 0.25
 
 
+def test_a_refusal_says_which_tick_failed_and_what_holding_would_score(world):
+    # The person stands on the straight line to the goal: the refusal must name the
+    # failing tick, where the arm is at that tick, and the risk of just holding.
+    planner = StraightPlanner()
+    cfg = MonitorConfig(predictor="constant_velocity", retreat=False)
+    monitor, _, _, _ = world.run(person_xy=(0.0, 0.0), planner=planner, config=cfg, t_max_s=2.0)
+    refused = [r for r in monitor.replans if not r.committed]
+    assert refused
+    for r in refused:
+        assert "at the tick +" in r.reason, r.reason
+        assert "ticks fail, worst U=" in r.reason, r.reason
+        assert "holding instead: U=" in r.reason, r.reason
+        assert ("candidate not started" in r.reason) or ("into the candidate" in r.reason)
+
+
 def test_plan_below_the_clearance_floor_is_not_committed(world, detour_planner):
     # The stand-in detour passes 0.45 m from the person with zero risk: committed under the
     # default 0.25 m floor, refused (hold) under a 0.5 m floor whatever the speed.
