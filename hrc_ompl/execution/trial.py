@@ -380,6 +380,33 @@ def task_workcell(task: TaskSpec, base: Any = None) -> Any:
     return replace(base, task_object=Box(obj.name, tuple(center), obj.size))
 
 
+#: Radius margin (m) of the payload capsule around the carried object's corners.
+PAYLOAD_MARGIN_M = 0.0025
+
+
+def payload_robot(robot: Any, task: TaskSpec, workcell: Any) -> Any:
+    """``robot`` plus one capsule for the gripper and the object it carries (or ``robot``).
+
+    The capsule runs along the tool axis from the flange to the object's far
+    end (``grasp_offset_m`` + half its height) with the radius of the
+    object's half-diagonal across the tool axis (+ :data:`PAYLOAD_MARGIN_M`),
+    so it contains the held box and the gripper between it and the flange.
+    It is on for the whole task — before the grasp and after the release it
+    over-approximates the empty gripper, which errs on the safe side — so the
+    risk field, the clearance the monitor judges by and the planner see what
+    the arm holds (the static collision check keeps the bare arm: the object
+    is lifted clear of the table by ``approach_m``). Without a task object
+    ``robot`` is returned unchanged.
+    """
+    obj = getattr(workcell, "task_object", None)
+    if obj is None:
+        return robot
+    sx, sy, sz = (float(x) for x in obj.size)
+    far = float(task.grasp_offset_m) + 0.5 * sz
+    radius = 0.5 * math.hypot(sx, sy) + PAYLOAD_MARGIN_M
+    return robot.with_payload([[0.0, 0.0, 0.0], [0.0, 0.0, far]], radius)
+
+
 class _TwinCarrier:
     """The task object of the SAPIEN twin (physics decides where it rests)."""
 
@@ -703,6 +730,8 @@ def run_trial(
 
         checker = CollisionChecker(robot, workcell)
     human = HumanModel()
+    # risk, clearance, SSM and the monitor judge the arm with what it holds
+    held = payload_robot(robot, config.task, workcell)
     from hrc_ompl.timing import TimingConfig
 
     timing_cfg = TimingConfig(
@@ -715,7 +744,7 @@ def run_trial(
     need_planner = mcfg.replan or mcfg.nominal_around_person
     if planner is None and need_planner:
         planner = parts.make_planner(mcfg, checker, config.planner_config)
-    empty = _empty_field(robot, config.risk_config, human, mcfg.horizon_steps)
+    empty = _empty_field(held, config.risk_config, human, mcfg.horizon_steps)
     q0, free_segments = build_task(
         config.task,
         robot,
@@ -733,7 +762,7 @@ def run_trial(
         track = PersonTrack.from_clip(config.person, t_offset_s=config.person_start_s)
     segments = free_segments
     if mcfg.nominal_around_person and track is not None:
-        initial = _initial_person_field(config, track, robot, human)
+        initial = _initial_person_field(config, track, held, human)
         segments = _replan_nominal_around(free_segments, q0, planner, timing, mcfg, initial)
 
     if mcfg.rescore and predictor is None:
@@ -746,13 +775,13 @@ def run_trial(
     monitor = ExecutionMonitor(
         mcfg,
         predictor=predictor if mcfg.rescore else None,
-        risk_factory=parts.make_risk_factory(robot, config.risk_config, human),
+        risk_factory=parts.make_risk_factory(held, config.risk_config, human),
         planner=wrapped,
         timing=timing,
         checker=checker,
-        ssm=parts.make_ssm(robot, human, config.ssm_config, accel),
+        ssm=parts.make_ssm(held, human, config.ssm_config, accel),
         acceleration_limits=accel,
-        robot=robot,
+        robot=held,
     )
     if config.plant == "twin":
         from hrc_ompl.twin import DigitalTwin, HumanMotion, TwinConfig

@@ -90,7 +90,9 @@ class ARRTstarConfig:
     smoothing : bool
         Shortcut the path afterwards (every shortcut is re-checked).
     smoothing_rounds : int
-        Shortcut rounds (one batched check each).
+        Shortcut rounds (one batched check each). 6 (was 8): on the planner
+        benchmark 8 rounds gave 2 % shorter paths for 12 % more time at the
+        median (``hrc-ompl bench planners``).
     shortcut_candidates : int
         Random shortcuts checked per round.
     sample_batch : int
@@ -134,7 +136,7 @@ class ARRTstarConfig:
     escape: bool = True
     exact_goal: bool = False
     smoothing: bool = True
-    smoothing_rounds: int = 8
+    smoothing_rounds: int = 6
     shortcut_candidates: int = 8
     sample_batch: int = 32
     connect_max_points: int = 96

@@ -116,6 +116,8 @@ class RobotModel:
         self._cap_order = ch.needed_for(ch.cap_link)
         self.backend = backend
         self._kernels = None
+        #: Capsules added by :meth:`with_payload` (the last ones of the list).
+        self.payload_capsules = 0
 
     # ---------------------------------------------------------- properties
     @property
@@ -269,6 +271,55 @@ class RobotModel:
             self._tool_slot,
             out,
         )
+        return out
+
+    def with_payload(
+        self, segment_m: ArrayLike, radius_m: float, *, link: str | None = None
+    ) -> RobotModel:
+        """A copy of this model with one more capsule, rigidly attached to ``link``.
+
+        For what the arm holds (a gripper and the object it carries): the new
+        capsule is the last of :attr:`capsule_links`, so every per-capsule
+        array of the copy starts with this model's ``L`` capsules unchanged and
+        ends with the payload. The kinematics are shared.
+
+        Parameters
+        ----------
+        segment_m : (2, 3) array
+            The capsule's segment end points in ``link``'s frame (m).
+        radius_m : float
+            Its radius (m, > 0).
+        link : str, optional
+            Default :attr:`tool_link` (``tool0``, the flange; z along the tool).
+
+        Raises
+        ------
+        InputError
+            Bad shape, non-finite points, radius <= 0 or an unknown link.
+        """
+        import copy
+        from dataclasses import replace
+
+        seg = as_float_array(segment_m, "segment_m", shape_tail=(2, 3))
+        if seg.shape != (2, 3):
+            raise InputError(f"segment_m must have shape (2, 3), got {seg.shape}")
+        r = float(radius_m)
+        if not (math.isfinite(r) and r > 0.0):
+            raise InputError(f"radius_m must be finite and > 0, got {radius_m!r}")
+        name = self.tool_link if link is None else link
+        if name not in self.chain.link_names:
+            raise InputError(f"link must be one of {self.chain.link_names}, got {link!r}")
+        ch = self.chain
+        slot = ch.link_names.index(name)
+        out = copy.copy(self)
+        out.chain = replace(
+            ch,
+            cap_link=np.append(ch.cap_link, np.int64(slot)).astype(np.int64),
+            cap_local=np.ascontiguousarray(np.concatenate([ch.cap_local, seg[None]], axis=0)),
+            cap_radius=np.append(ch.cap_radius, r),
+        )
+        out._cap_order = out.chain.needed_for(out.chain.cap_link)
+        out.payload_capsules = self.payload_capsules + 1
         return out
 
     def torch_kinematics(self, device=None, dtype=None):

@@ -51,7 +51,7 @@ def context(evaluator, m_pos: float):
             grown = evaluator._grown[m] = evaluator._margin_checker(m)
         if grown is None or getattr(grown, "backend", None) != "numba":
             return None
-    robot = ck.robot
+    robot = getattr(evaluator, "fk_robot", None) or ck.robot  # the field's, with any payload
     if getattr(robot, "backend", "numba") != "numba":
         return None
     ch = robot.chain
@@ -107,6 +107,7 @@ class _NoField:
 
     def __init__(self, evaluator) -> None:
         self.checker = evaluator.checker
+        self.fk_robot = evaluator.checker.robot
         self._shared_fk = True
         self._grown = evaluator._grown
         self._margin_checker = evaluator._margin_checker

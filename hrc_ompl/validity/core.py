@@ -297,9 +297,13 @@ class StateEvaluator:
         """Collision and risk can be checked from one set of robot capsules.
 
         True when the checker is the numba one (it takes capsules) and the
-        field, if any, takes ``capsules=`` of the same robot model (the same
-        capsule geometry), so :meth:`point_capsules` feeds both.
+        field, if any, takes ``capsules=`` of the same robot model, or of one
+        whose capsule list extends the checker's (a payload,
+        :meth:`~hrc_ompl.robot.RobotModel.with_payload`: the collision test
+        reads only the first ``L`` capsules), so :meth:`point_capsules` —
+        computed with :attr:`fk_robot` — feeds both.
         """
+        self.fk_robot = None
         ck = self.checker
         if getattr(ck, "backend", None) != "numba" or not hasattr(ck, "in_collision_capsules"):
             return False
@@ -307,19 +311,23 @@ class StateEvaluator:
         if robot is None or not callable(getattr(robot, "capsules", None)):
             return False
         f = self.field
-        if f is None:
-            return True
-        fr = getattr(f, "robot", None)
-        if fr is robot:
+        fr = None if f is None else getattr(f, "robot", None)
+        if f is None or fr is robot:
+            self.fk_robot = robot
             return True
         try:
-            return bool(
-                np.array_equal(fr.capsule_radii, robot.capsule_radii)
-                and fr.capsule_links == robot.capsule_links
-                and np.array_equal(fr.capsules(robot.home), robot.capsules(robot.home))
+            n_l = len(robot.capsule_links)
+            home = robot.home
+            same = (
+                fr.capsule_links[:n_l] == robot.capsule_links
+                and np.array_equal(fr.capsule_radii[:n_l], robot.capsule_radii)
+                and np.array_equal(fr.capsules(home)[:, :n_l], robot.capsules(home))
             )
         except Exception:  # a field of another kind: no shared FK
             return False
+        if same:
+            self.fk_robot = fr
+        return bool(same)
 
     def fused_context(self, margins: NDArray[np.float64]):
         """Kernel arrays for one compiled :func:`check_segments` call, or None.
@@ -361,7 +369,7 @@ class StateEvaluator:
         """
         if not self._shared_fk or len(q) == 0:
             return None
-        return self.checker.robot.capsules(q)
+        return self.fk_robot.capsules(q)
 
     @property
     def tau(self) -> float:

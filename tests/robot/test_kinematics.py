@@ -204,3 +204,26 @@ def test_capsule_chain_has_no_gaps(robot, rng):
     t = np.clip(np.einsum("bi,bi->b", flange - p0, p1 - p0) / np.sum((p1 - p0) ** 2, axis=1), 0, 1)
     gap = np.linalg.norm(flange - (p0 + t[:, None] * (p1 - p0)), axis=1)
     assert np.all(gap <= r[-1])
+
+
+def test_payload_capsule_rides_on_the_flange():
+    import pytest as _pytest
+
+    from hrc_ompl.errors import InputError
+    from hrc_ompl.robot import UR16e
+
+    robot = UR16e()
+    payload = robot.with_payload([[0.0, 0.0, 0.0], [0.0, 0.0, 0.2]], 0.045)
+    q = robot.random_configurations(20, 0)
+    caps, caps_p = robot.capsules(q), payload.capsules(q)
+    np.testing.assert_array_equal(caps_p[:, : caps.shape[1]], caps)
+    tool = robot.tool_pose(q)
+    np.testing.assert_allclose(caps_p[:, -1, 0], tool[:, :3, 3], atol=1e-12)
+    np.testing.assert_allclose(caps_p[:, -1, 1], tool[:, :3, 3] + 0.2 * tool[:, :3, 2], atol=1e-12)
+    assert payload.capsule_links[-1] == "tool0" and payload.payload_capsules == 1
+    assert len(robot.capsule_links) == caps.shape[1]  # the original is unchanged
+    for bad in ([[0, 0, 0]], [[0, 0, 0], [0, 0, np.nan]]):
+        with _pytest.raises(InputError):
+            robot.with_payload(bad, 0.05)
+    with _pytest.raises(InputError):
+        robot.with_payload([[0, 0, 0], [0, 0, 0.1]], 0.0)

@@ -154,3 +154,26 @@ def test_compiled_check_without_a_known_person(world, rng, case):
         assert (known == 0.0).all() and got.prefix.sum() > 0
     else:
         assert np.isinf(known).all() and (got.prefix == 0).all()
+
+
+def test_compiled_check_with_a_payload_capsule(world, rng):
+    """A field built on the robot plus a payload capsule (gripper + carried object) shares the
+    FK with the plain-robot collision checker, and the result equals the reference's."""
+    robot, checker, _, res = world
+    payload = robot.with_payload([[0.0, 0.0, 0.0], [0.0, 0.0, 0.2]], 0.045)
+    field = RiskField(payload, np.repeat(neutral_pose((0.9, 0.3), yaw=math.pi)[None], 11, 0))
+    ev = StateEvaluator(checker, field, collision_margin_m=res.step_m)
+    plain = _NoSharedFk(checker, field, collision_margin_m=res.step_m)
+    assert ev.fk_robot is payload
+    assert ev.fused_context(np.zeros(3)) is not None
+    a = Q_B + rng.normal(0, 0.4, (8, 6))
+    b = Q_B + rng.normal(0, 1.0, (8, 6))
+    u0 = ev.evaluate(a, risk_where_colliding=True)[1]
+    got = check_segments(ev, a, b, res, u0=u0, tau=TAU)
+    want = check_segments_reference(plain, a, b, res, u0=u0, tau=TAU)
+    np.testing.assert_array_equal(got.prefix, want.prefix)
+    np.testing.assert_array_equal(got.free, want.free)
+    np.testing.assert_allclose(got.risk, want.risk, rtol=1e-12, atol=1e-12)
+    # the payload matters: the same segments scored without it differ
+    bare = RiskField(robot, np.repeat(neutral_pose((0.9, 0.3), yaw=math.pi)[None], 11, 0))
+    assert (field.total(b) >= bare.total(b)).all() and (field.total(b) > bare.total(b)).any()
