@@ -204,9 +204,22 @@ class MonitorConfig:
         clearer by 1 cm (within that window) or 3 cm (where holding is
         worst), and no riskier; otherwise the arm holds. It stays in HOLD
         while it retreats (logged with :attr:`~.events.Cause.RETREAT`) and
-        stops as soon as stopping would be safer.
+        stops as soon as stopping would be safer. A retreat is committed only
+        once the hold's stop has ended (from rest).
     retreat_history_s : float
         How far back (s of commanded motion) the retreat may retrace.
+    retreat_guard_m : float
+        Fail-safe of the retreat against the person *as perceived now* (the
+        forecast may be wrong: a hand that keeps coming): a retreat path is
+        cut, before it is judged, where its own motion would bring any robot
+        capsule (payload included) closer to the latest perceived skeleton,
+        and every tick of a retreat stops it (hold) when its motion, the
+        commanded states from the last tick to the end of a stop issued now,
+        approaches that skeleton. Only capsules within ``retreat_guard_m``
+        (m) of the person are watched (a link far away may approach).
+    retreat_approach_tol_m : float
+        Approach (m) of a watched capsule, below its largest clearance so far
+        along the retreat, that counts as approaching (numerical slack).
     goal_unsafe_retry_s : float
         When the task goal itself is unsafe (``U(goal) >=`` the planner's
         threshold: the person stands on it), no planner call is made; the arm
@@ -288,6 +301,8 @@ class MonitorConfig:
     slow_speed_scales: tuple[float, ...] = (0.6, 0.35)
     retreat: bool = True
     retreat_history_s: float = 4.0
+    retreat_guard_m: float = 0.5
+    retreat_approach_tol_m: float = 0.001
     goal_unsafe_retry_s: float = 0.5
     stale_limit_s: float = 0.3
     frozen_limit_s: float = 0.3
@@ -319,7 +334,13 @@ class MonitorConfig:
         ):
             require_positive(getattr(self, name), name)
         require_positive(self.ssm_resume_margin_m, "ssm_resume_margin_m", allow_zero=True)
-        for name in ("min_clearance_m", "clearance_band_m", "retreat_history_s"):
+        for name in (
+            "min_clearance_m",
+            "clearance_band_m",
+            "retreat_history_s",
+            "retreat_guard_m",
+            "retreat_approach_tol_m",
+        ):
             require_positive(getattr(self, name), name, allow_zero=True)
         require_positive(self.goal_unsafe_retry_s, "goal_unsafe_retry_s")
         if self.stop_model not in ("path", "bound"):

@@ -48,7 +48,14 @@ last ``retreat_history_s``, collision-free by construction) to the most
 recent configuration that is safe against the whole forecast, if the
 retreat keeps the predicted clearance at every step at least that of
 holding and raises its minimum; it stops again as soon as stopping would be
-safer. It stays in HOLD throughout. When the task goal itself is unsafe (the
+safer. It stays in HOLD throughout. A retreat is judged against the
+forecast, but it must also be safe against the person *as perceived now*
+(the forecast can be wrong: a hand that keeps coming): its path is cut
+where its own motion would bring any robot capsule (payload included)
+closer to the latest perceived skeleton, and every tick of a retreat stops
+it as soon as its motion approaches that skeleton (``retreat_guard_m``).
+A retreat is committed only once the hold's stop has ended, so the log's
+retreat begins when the arm begins to back away. When the task goal itself is unsafe (the
 person stands on it) the planner is not called: the arm holds or retreats
 and looks again every ``goal_unsafe_retry_s``.
 
@@ -136,6 +143,11 @@ RETREAT_GAIN_WORST_M = 0.03
 #: Motion kinds of the fail-safe hold: backing away along the trail, or the escape part
 #: of a plan from an unsafe hold.
 RETREAT_KINDS = ("retreat", "escape")
+#: Joint-space spacing (rad, max-norm) at which a retreat path is checked against the
+#: person as perceived now.
+RETREAT_CHECK_STEP_RAD = 0.01
+#: Sim-time spacing (s) of the commanded states the per-tick retreat guard checks.
+RETREAT_GUARD_DT_S = 0.02
 
 
 class RiskFieldLike(Protocol):
@@ -239,6 +251,8 @@ class _Assessment:
     candidate_ok: bool = False
     #: HOLD with a retreat under way: stopping now would be safer than going on
     stop_retreat: bool = False
+    #: why (logged with the stop)
+    stop_retreat_why: str = ""
 
 
 @dataclass(frozen=True)
@@ -296,14 +310,20 @@ class PrefixScore:
         return int(np.argmin(m)) if len(m) else 0
 
 
-def _dedupe(path: NDArray, tol: float = 1e-4) -> NDArray[np.float64]:
-    """``path (N, 6)`` without waypoints closer than ``tol`` (rad, max-norm) to the previous."""
+def _dedupe_index(path: NDArray, tol: float = 1e-4) -> NDArray[np.int64]:
+    """Indices of the waypoints :func:`_dedupe` keeps (increasing, the first always)."""
     path = np.asarray(path, dtype=np.float64)
     keep = [0]
     for i in range(1, len(path)):
         if np.max(np.abs(path[i] - path[keep[-1]])) > tol:
             keep.append(i)
-    return path[keep]
+    return np.asarray(keep, dtype=np.int64)
+
+
+def _dedupe(path: NDArray, tol: float = 1e-4) -> NDArray[np.float64]:
+    """``path (N, 6)`` without waypoints closer than ``tol`` (rad, max-norm) to the previous."""
+    path = np.asarray(path, dtype=np.float64)
+    return path[_dedupe_index(path, tol)]
 
 
 def time_scaled(traj: TimedTrajectory, scale: float) -> TimedTrajectory:
@@ -937,6 +957,11 @@ class ExecutionMonitor:
             a.stop_retreat = st.min_clearance_m > sc.min_clearance_m + 0.01 or (
                 st.risk < sc.risk and st.min_clearance_m > sc.min_clearance_m + 0.002
             )
+            if a.stop_retreat:
+                a.stop_retreat_why = "stopping is now safer than retreating further"
+            else:
+                why = self._retreat_approaches(a.field, t, q_now, qd_now)
+                a.stop_retreat, a.stop_retreat_why = bool(why), why
         if self.state is MonitorState.HOLD and self._interrupted is not None:
             traj = self._resume_traj()
             used = True
@@ -1059,7 +1084,7 @@ class ExecutionMonitor:
             risk_ok = True
         if self._retreating(t):
             if a.stop_retreat:
-                self._stop_now(t, "stopping is now safer than retreating further")
+                self._stop_now(t, a.stop_retreat_why or "stopping is now safer")
             return  # no resume or replan while backing away
         self._safe_count = self._safe_count + 1 if (risk_ok and ssm_ok) else 0
         if self._safe_count >= cfg.hysteresis_ticks:
@@ -1371,6 +1396,131 @@ class ExecutionMonitor:
         self._log(t, self.state, self.state, Cause.RETREAT, f"retreat stopped: {why}")
         logger.info("t=%.2f retreat stopped: %s", t, why)
 
+    def _clearance_now(self, field_: Any, qs: NDArray) -> NDArray[np.float64]:
+        """``(B, L)`` clearance (m) of each robot capsule to the person as perceived now.
+
+        ``qs (B, 6)``. Exact signed capsule distances of the monitor's robot
+        model (``self.robot``, payload capsule included; the field's robot
+        when none was given) to the field's step-0 human capsules (the latest
+        perceived skeleton, missing joints inflated as the field does),
+        minimum over the human capsules. A field without capsules gives its
+        step-0 ``clearance`` as one column. NaN (unknown) becomes ``-inf``.
+        """
+        qs = np.asarray(qs, dtype=np.float64).reshape(-1, 6)
+        robot = self.robot if self.robot is not None else getattr(field_, "robot", None)
+        segs = getattr(field_, "human_segments", None)
+        radii = getattr(field_, "human_radii", None)
+        if robot is None or segs is None or radii is None or getattr(field_, "unknown", False):
+            clear_fn = getattr(field_, "clearance", None)
+            if clear_fn is None:
+                return np.full((len(qs), 1), math.inf)
+            cl = np.asarray(clear_fn(qs, np.zeros(len(qs), dtype=np.int64)), dtype=np.float64)
+            return np.where(np.isnan(cl), -math.inf, cl)[:, None]
+        from hrc_ompl.geometry import capsule_distance_matrix
+
+        caps = np.asarray(robot.capsules(qs), dtype=np.float64)  # (B, L, 2, 3)
+        rr = np.asarray(robot.capsule_radii, dtype=np.float64)  # (L,)
+        n_b, n_l = caps.shape[:2]
+        hs = np.asarray(segs, dtype=np.float64)[0]  # (M, 2, 3) step 0 = now
+        hr = np.asarray(radii, dtype=np.float64)[0]  # (M,)
+        d = capsule_distance_matrix(caps.reshape(n_b * n_l, 2, 3), np.tile(rr, n_b), hs, hr)
+        cl = np.asarray(d, dtype=np.float64).min(axis=1).reshape(n_b, n_l)
+        return np.where(np.isnan(cl), -math.inf, cl)
+
+    def _approach(self, cl: NDArray) -> NDArray[np.float64]:
+        """``(B,)`` how far (m) the arm has come closer, at each of ``B`` successive states,
+        than it was before along the same motion: per capsule, its largest clearance so
+        far minus its clearance now, both capped at ``retreat_guard_m`` (a capsule
+        farther away is not watched); the largest over the capsules. ``cl (B, L)``
+        from :meth:`_clearance_now`; ``+inf`` where a clearance is not finite."""
+        cap = np.minimum(np.asarray(cl, dtype=np.float64), self.config.retreat_guard_m)
+        if not np.all(np.isfinite(cap)):
+            bad = ~np.all(np.isfinite(cap), axis=1)
+            cap = np.where(np.isfinite(cap), cap, 0.0)
+            out = (np.maximum.accumulate(cap, axis=0) - cap).max(axis=1)
+            out[bad] = math.inf
+            return out
+        return (np.maximum.accumulate(cap, axis=0) - cap).max(axis=1)
+
+    def _cut_retreat(self, field_: Any, path: NDArray) -> tuple[NDArray[np.float64], int, str]:
+        """``path (N, 6)`` up to where its own motion would approach the person as perceived
+        now; returns ``(cut path (M, 6), waypoints passed, note)``.
+
+        The path is walked every :data:`RETREAT_CHECK_STEP_RAD`; at the first
+        point where a watched capsule has come ``retreat_approach_tol_m`` closer
+        to the latest perceived skeleton than it was earlier along the path
+        (:meth:`_approach`) the path ends at the point before. Timed, the cut
+        path moves forward along it only, so the arm never approaches that
+        skeleton by its own motion. ``waypoints passed`` counts the waypoints
+        after ``path[0]`` reached in full (``N - 1`` when not cut); a cut path of
+        one point means the very first step approaches.
+        """
+        path = np.asarray(path, dtype=np.float64)
+        pts, owner = [path[:1]], [0]
+        for i in range(1, len(path)):
+            n = max(
+                1, int(math.ceil(np.max(np.abs(path[i] - path[i - 1])) / RETREAT_CHECK_STEP_RAD))
+            )
+            f = np.linspace(0.0, 1.0, n + 1)[1:, None]
+            pts.append(path[i - 1] + f * (path[i] - path[i - 1]))
+            owner.extend([i] * n)
+        dense = np.vstack(pts)
+        cl = self._clearance_now(field_, dense)
+        app = self._approach(cl)
+        bad = np.flatnonzero(~(app <= self.config.retreat_approach_tol_m))
+        if not len(bad):
+            return path, len(path) - 1, ""
+        k = int(bad[0])
+        if k <= 1:
+            return path[:1], 0, "its first step approaches the person as perceived now"
+        keep = k - 1
+        seg = owner[keep]  # dense[keep] lies on the segment path[seg - 1] -> path[seg]
+        cut = np.vstack([path[:seg], dense[keep : keep + 1]])
+        guard = self.config.retreat_guard_m
+        per_link = np.minimum(cl[: k + 1].max(axis=0), guard) - np.minimum(cl[k], guard)
+        link = int(np.argmax(per_link))
+        note = (
+            f"cut where capsule {link} would approach the person as perceived now "
+            f"({cl[k, link]:.3f} m, {app[k] * 1e3:.1f} mm closer than before)"
+        )
+        return _dedupe(cut), seg - 1, note
+
+    def _retreat_approaches(self, field_: Any, t: float, q_now: NDArray, qd_now: NDArray) -> str:
+        """Why the retreat under way must stop now, or "": its motion approaches the person
+        as perceived now.
+
+        The commanded states of the retreat from the previous tick (``t -
+        tick_s``, or its start) through the end of a stop issued at the next
+        tick (``t + tick_s`` plus the stopping time from ``qd_now``) are checked,
+        every :data:`RETREAT_GUARD_DT_S`, against the latest perceived skeleton
+        (:meth:`_clearance_now`, :meth:`_approach`): the arm's own motion
+        toward the person now is caught before the arm gets there, whatever
+        the forecast said when the retreat was committed.
+        """
+        m = self._chain[-1]
+        dt = self.config.tick_s
+        t_stop = float(np.max(np.abs(np.asarray(qd_now)) / self.accel_limits))
+        t0 = max(t - dt, m.t_start)
+        t1 = min(t + dt + t_stop + dt, m.t_end)
+        if t1 <= t0 + TIME_EPS:
+            return ""
+        n = max(2, int(math.ceil((t1 - t0) / RETREAT_GUARD_DT_S)) + 1)
+        ts = np.linspace(t0, t1, n)
+        qs = self._q_at(ts)
+        cl = self._clearance_now(field_, qs)
+        app = self._approach(cl)
+        bad = np.flatnonzero(~(app <= self.config.retreat_approach_tol_m))
+        if not len(bad):
+            return ""
+        k = int(bad[0])
+        if not math.isfinite(float(app[k])):
+            return "the clearance to the person as perceived now is unknown"
+        return (
+            f"its motion approaches the person as perceived now (clearance "
+            f"{float(np.max(cl[: k + 1].min(axis=1))):.3f} -> {float(cl[k].min()):.3f} m, "
+            f"{app[k] * 1e3:.1f} mm closer, at +{ts[k] - t:.2f} s)"
+        )
+
     def _retreat_target(self, a: _Assessment, start: NDArray) -> tuple[int, str] | None:
         """Index into the trail of where to back away to, or None (no better place)."""
         if not self._trail:
@@ -1406,11 +1556,16 @@ class ExecutionMonitor:
             return False
         j, why_target = pick
         trail = np.asarray([q for _, q in self._trail])[::-1][: j + 1]
-        path = _dedupe(np.vstack([start[None], trail]))
-        if not self._commit_retreat(t, a, path, "retreat", why_target, w0):
+        pts = np.vstack([start[None], trail])  # pts[i] = trail point i - 1 back, i >= 1
+        keep = _dedupe_index(pts)
+        passed = self._commit_retreat(t, a, pts[keep], "retreat", why_target, w0)
+        if passed is None:
             return False
-        # The retraced part of the trail is no longer a way back from the new rest point.
-        self._trail = self._trail[: len(self._trail) - j]
+        # The retraced part of the trail is no longer a way back from the new rest point
+        # (uncut: the trail ends at that point; cut: at the next point back, beyond it).
+        last = int(keep[passed])
+        removed = last - 1 if passed == len(keep) - 1 else last
+        self._trail = self._trail[: len(self._trail) - max(removed, 0)]
         return True
 
     def _escape_part(self, a: _Assessment, path: NDArray) -> NDArray[np.float64] | None:
@@ -1443,9 +1598,14 @@ class ExecutionMonitor:
 
     def _commit_retreat(
         self, t: float, a: _Assessment, path: NDArray, kind: str, why_target: str, w0: float
-    ) -> bool:
+    ) -> int | None:
         """Time ``path`` (from the hold configuration) and put it on the drives as a
-        retreat if, rescored like any motion over the horizon: within
+        retreat; returns how many of its waypoints after the first it keeps in full
+        (see :meth:`_cut_retreat`), or None when refused.
+
+        Only from rest (the hold's stop has ended). The path is first cut where its
+        own motion would approach the person as perceived now (:meth:`_cut_retreat`);
+        the cut path is used if, rescored like any motion over the horizon: within
         ``clearance_horizon_s`` (where the forecast is reliable) no sample is closer to the
         person than holding at the same time, no sample at all is closer than holding at
         its worst; it gains :data:`RETREAT_GAIN_NEAR_M` within that window or
@@ -1453,12 +1613,22 @@ class ExecutionMonitor:
         The arm stays in HOLD."""
         cfg = self.config
         if len(path) < 2:
-            return False
+            return None
+        last = self._chain[-1]
+        if last.kind == "stop" and t + TIME_EPS < last.t_end:
+            # A retreat starts from rest; committing it now would put the stop's last
+            # motion under the retreat's name. The next tick looks again.
+            logger.info("t=%.2f %s waits: the arm stops until %.2f", t, kind, last.t_end)
+            return None
+        path, passed, cut_note = self._cut_retreat(a.field, path)
+        if len(path) < 2:
+            logger.info("t=%.2f %s refused: %s", t, kind, cut_note)
+            return None
         try:
             traj = self.timing(path)
         except Exception as exc:
             logger.info("t=%.2f %s timing failed: %s", t, kind, exc)
-            return False
+            return None
         ok, why = self._collision_free(traj)
         t_lat = cfg.latency.charge("timing", self.clock() - w0)
         t_start = max(t + t_lat + cfg.latency.actuation_s, self._chain[-1].t_end)
@@ -1485,9 +1655,11 @@ class ExecutionMonitor:
                 f"{np.min(bc[:n]):.3f} m, at holding's worst (+{worst * cfg.tick_s:.1f} s) "
                 f"{hc[worst]:.3f} -> {bc[worst]:.3f} m, U {hold.risk:.2f} -> {back.risk:.2f}"
             )
+        if cut_note:
+            why = f"{why}; {cut_note}"
         if not ok:
             logger.info("t=%.2f %s refused: %s", t, kind, why)
-            return False
+            return None
         if self.state is MonitorState.REPLAN:
             self._plan_job = None  # a pending plan's result arrives superseded
         self._set_chain(chain)
@@ -1501,7 +1673,7 @@ class ExecutionMonitor:
             Cause.RETREAT,
             f"{kind}: {len(path)} waypoints, {traj.duration_s:.2f} s to the {why_target}; {why}",
         )
-        return True
+        return passed
 
     def _nominal_samples(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Times ``(M,)`` and configurations ``(M, 6)`` every tick along this segment's nominal."""
@@ -1796,7 +1968,7 @@ class ExecutionMonitor:
             and a.field is not None
             and a.version == self._version
             and not a.faults
-            and self._commit_retreat(t, a, out.path, "escape", "safe configuration", w0)
+            and self._commit_retreat(t, a, out.path, "escape", "safe configuration", w0) is not None
         )
         if ok:
             t_start = self._chain[-1].t_start
@@ -1848,7 +2020,7 @@ class ExecutionMonitor:
         if part is None:
             logger.info("t=%.2f no point of the refused plan is safe to rest at", t)
             return False
-        if not self._commit_retreat(t, a, part, "escape", "plan's escape", w0):
+        if self._commit_retreat(t, a, part, "escape", "plan's escape", w0) is None:
             return False
         t_start = self._chain[-1].t_start
         self._record(
