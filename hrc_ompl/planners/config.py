@@ -112,9 +112,12 @@ class ARRTstarConfig:
         Threads of the numba kernels (risk, collision) while planning, set
         for the calling thread and restored afterwards. The planner's batches
         are tens to hundreds of configurations, where thread start-up costs
-        more than it saves (measured: a 1-configuration risk call took 28 ms
-        with 2 threads on a loaded 2-core machine, 0.2 ms with 1). None
-        leaves numba's setting alone.
+        more than it saves on a loaded machine (measured: a 1-configuration
+        risk call took 28 ms with 2 threads on a loaded 2-core machine,
+        0.2 ms with 1). On an idle machine 2 threads help: the compiled
+        segment check spreads risk batches of 8 or more over them (planner
+        benchmark, idle 2 cores: p50 15.6 vs 17.6 ms, p95 75 vs 86 ms, same
+        paths). None leaves numba's setting alone.
     seed : int or None
         Seed of the planner's generator (None: drawn from OMPL's RNG when run
         inside OMPL, from fresh entropy otherwise).

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from hrc_ompl.risk import _numba as _risk
 from hrc_ompl.robot import _collision_kernels as _col
@@ -98,7 +98,7 @@ def warm_up(evaluator) -> None:
     bounded = np.zeros(evaluator.dim, np.bool_)
     lim = np.full(evaluator.dim, np.inf)
     check(pts, off, np.zeros(2), 1.0, b, ~b, ~b, b, True, 3, sel, bounded, -lim, lim, fk, col0,
-          col1, rk)  # fmt: skip
+          col1, rk, False)  # fmt: skip
     _warm["done"] = True
 
 
@@ -140,9 +140,33 @@ def _free(pts, caps, p, sel_e, bounded, lower, upper, col0, col1, one):
     return not one[0]
 
 
+#: Configurations per thread work item of the threaded risk evaluation.
+_PAR_CHUNK = 4
+#: Risk batches smaller than this stay on one thread.
+PAR_MIN_BATCH = 8
+
+
+@njit(cache=True, parallel=True)
+def _risk_parallel(sub, rrad, pattern, hs, hk, pr, org, w, d_th, kc, broad, tot):
+    """``tot[b]`` = U of ``sub[b]``, small chunks over numba's threads (bit-identical to serial)."""
+    n = sub.shape[0]
+    n_k, _, n_s = hs.shape
+    out = np.zeros((n, n_s))
+    early = np.empty(n, dtype=np.bool_)
+    n_chunks = (n + _PAR_CHUNK - 1) // _PAR_CHUNK
+    for ci in prange(n_chunks):
+        kl, live, n_live, used, px, py, pz, p2, buf = _risk._scratch(n_k, n_s, sub.shape[1],
+                                                                     pattern.shape[0])  # fmt: skip
+        for bi in range(ci * _PAR_CHUNK, min(n, (ci + 1) * _PAR_CHUNK)):
+            tot[bi], early[bi] = _risk._one_config(sub, bi, rrad, pattern, hs, hk, pr, org, w,
+                                                   d_th, kc, 0, n_s, broad, _risk._NO_LIMIT,
+                                                   out, kl, live, n_live, used, px, py, pz, p2,
+                                                   buf)  # fmt: skip
+
+
 @njit(cache=True)
-def _risk_of(caps, idx, rk, risk_out, dst):
-    """Risk of ``caps[idx]`` into ``risk_out[dst]`` (one kernel call)."""
+def _risk_of(caps, idx, rk, risk_out, dst, par):
+    """Risk of ``caps[idx]`` into ``risk_out[dst]`` (one kernel call; threaded when ``par``)."""
     n = idx.shape[0]
     if n == 0:
         return
@@ -159,19 +183,25 @@ def _risk_of(caps, idx, rk, risk_out, dst):
     for q in range(n):
         sub[q] = caps[idx[q]]
     rrad, pattern, hs, hk, pr, org, w, d_th, kc, broad = rk[2:]
-    out = np.zeros((n, hs.shape[2]))
     tot = np.empty(n)
-    early = np.empty(n, dtype=np.bool_)
-    _risk._kernel(sub, rrad, pattern, hs, hk, pr, org, w, d_th, kc, _NO_STEPS, broad,
-                  _risk._NO_LIMIT, out, tot, early)  # fmt: skip
+    if par and n >= PAR_MIN_BATCH:
+        _risk_parallel(sub, rrad, pattern, hs, hk, pr, org, w, d_th, kc, broad, tot)
+    else:
+        out = np.zeros((n, hs.shape[2]))
+        early = np.empty(n, dtype=np.bool_)
+        _risk._kernel(sub, rrad, pattern, hs, hk, pr, org, w, d_th, kc, _NO_STEPS, broad,
+                      _risk._NO_LIMIT, out, tot, early)  # fmt: skip
     for q in range(n):
         risk_out[dst[q]] = tot[q]
 
 
 @njit(cache=True)
 def check(pts, off, u0, tau, esc, ris, co, strict, fine, stride, sel, bounded, lower, upper,
-          fk, col0, col1, rk):  # fmt: skip
-    """All stages of a segment check; returns ``(free, risk, prefix, n_risk)``."""
+          fk, col0, col1, rk, par):  # fmt: skip
+    """All stages of a segment check; returns ``(free, risk, prefix, n_risk)``.
+
+    ``par``: evaluate risk batches over numba's threads (same results).
+    """
     n_e = off.shape[0] - 1
     n_p = off[n_e]
     n_l = fk[6].shape[0]
@@ -211,7 +241,7 @@ def check(pts, off, u0, tau, esc, ris, co, strict, fine, stride, sel, bounded, l
                     sub[k] = idx0[q]
                     dst[k] = q
                     k += 1
-            _risk_of(caps, sub, rk, r0, dst)
+            _risk_of(caps, sub, rk, r0, dst, par)
             n_risk += nf
             for q in range(n0):
                 free[idx0[q]] = f0[q]
@@ -226,11 +256,21 @@ def check(pts, off, u0, tau, esc, ris, co, strict, fine, stride, sel, bounded, l
     lim = _sk.collision_limits(free, off, alive, cap, co, counts)
     # stage 2: coarse risk
     coarse, coff, idx2 = _sk.coarse_points(lim, off, stride, risk)
-    _risk_of(caps, idx2, rk, risk, idx2)
+    _risk_of(caps, idx2, rk, risk, idx2, par)
     n_risk += idx2.shape[0]
     # stage 3: fine risk before the first coarse violation
     idx3 = _sk.fine_points(risk, off, lim, coarse, coff, u0, tau, esc, ris, co, strict, fine)
-    _risk_of(caps, idx3, rk, risk, idx3)
+    _risk_of(caps, idx3, rk, risk, idx3, par)
     n_risk += idx3.shape[0]
     prefix = _sk.prefixes(free, risk, off, lim, u0, tau, esc, ris, strict, fine)
     return free, risk, prefix, n_risk
+
+
+def threads_allowed() -> bool:
+    """Risk batches may use numba's threads now: more than one, and not a forked child."""
+    import numba
+
+    if numba.get_num_threads() > 1 and not _risk._state["forked"]:
+        _risk._state["threads_used"] = True  # a later fork must not use them (see risk._numba)
+        return True
+    return False

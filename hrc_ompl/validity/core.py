@@ -783,7 +783,7 @@ def check_segments(
         sel, fk, col0, col1, rk, bounded, lower, upper = ctx
         free, risk, prefix, n_risk = _fused.check(
             pts, off, u0a, thr, esc, ris, co, st, bool(fine), stride, sel, bounded, lower, upper,
-            fk, col0, col1, rk,
+            fk, col0, col1, rk, _fused.threads_allowed(),
         )  # fmt: skip
         evaluator.n_calls += 1
         evaluator.n_states += int(n_risk)

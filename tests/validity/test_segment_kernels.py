@@ -177,3 +177,24 @@ def test_compiled_check_with_a_payload_capsule(world, rng):
     # the payload matters: the same segments scored without it differ
     bare = RiskField(robot, np.repeat(neutral_pose((0.9, 0.3), yaw=math.pi)[None], 11, 0))
     assert (field.total(b) >= bare.total(b)).all() and (field.total(b) > bare.total(b)).any()
+
+
+def test_threaded_risk_batches_give_the_same_check(world, rng):
+    """With two numba threads the compiled check spreads risk batches over them: same result."""
+    import numba
+
+    from hrc_ompl.planners.core import kernel_threads
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread on this machine")
+    _, checker, field, res = world
+    ev = StateEvaluator(checker, field, collision_margin_m=res.step_m)
+    a = Q_B + rng.normal(0, 0.3, (6, 6))
+    b = Q_B + rng.normal(0, 1.2, (6, 6))
+    with kernel_threads(1):
+        one = check_segments(ev, a, b, res, stride=1)
+    with kernel_threads(2):
+        two = check_segments(ev, a, b, res, stride=1)
+    assert np.count_nonzero(~np.isnan(one.risk)) >= 8, "batches big enough to be threaded"
+    np.testing.assert_array_equal(one.prefix, two.prefix)
+    np.testing.assert_array_equal(one.risk, two.risk)
