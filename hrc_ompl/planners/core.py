@@ -254,6 +254,7 @@ class _Planner:
         self.nodes = 0
         self.iterations = 0
         self.fine = False
+        self.verify_shortcuts = False  # evaluate every point of an accepted shortcut
         self._last_trees: list[TreeData] = []
 
     # -- checks --------------------------------------------------------------
@@ -608,6 +609,27 @@ class _Planner:
             pairs.add((x, y))
         return sorted(pairs)
 
+    def _complete(self, chosen: list, drisk: NDArray) -> list:
+        """The chosen shortcuts with every skipped risk evaluated; those that then fail dropped.
+
+        One batched call for all of them. Used when a coarse-checked shortcut
+        was found to graze U = τ between its checked points (see ``_plan``).
+        """
+        gaps = [np.flatnonzero(np.isnan(c[4])) for c in chosen]
+        if sum(len(g) for g in gaps):
+            u = self.ev.risk(np.vstack([c[3][g] for c, g in zip(chosen, gaps, strict=True)]))
+            pos = 0
+            for c, g in zip(chosen, gaps, strict=True):
+                c[4][g] = u[pos : pos + len(g)]
+                pos += len(g)
+        keep = []
+        for c in chosen:
+            _, a, b, _, r = c
+            seq = np.concatenate([drisk[: a + 1], r[:-1], drisk[b:]])
+            if is_admissible_path(seq[~np.isnan(seq)], self.tau_p):
+                keep.append(c)
+        return keep
+
     def smooth(self, dense: NDArray, drisk: NDArray, vertex: NDArray):
         cfg = self.cfg
         per = self.per
@@ -675,6 +697,11 @@ class _Planner:
                 if all(g[2] <= c[1] or g[1] >= c[2] for c in chosen):
                     chosen.append(g)
             chosen.sort(key=lambda g: g[1])
+            if self.verify_shortcuts:
+                chosen = self._complete(chosen, drisk)
+                if not chosen:
+                    idle += 1
+                    continue
             idle = idle + 1 if sum(c[0] for c in chosen) < 0.005 * arc[-1] else 0
             new_pts, new_risk, new_vert = [], [], []
             cur = 0
@@ -698,6 +725,15 @@ class _Planner:
             drisk = np.concatenate(new_risk)
             vertex = np.concatenate(new_vert)
         return dense, drisk, vertex
+
+
+def _check_gaps(evaluator, dense: NDArray, drisk: NDArray, tau_p: float):
+    """Evaluate the risk the coarse checks skipped; ``(dense, drisk, admissible)``."""
+    gap = np.flatnonzero(np.isnan(drisk))
+    if len(gap):
+        drisk = drisk.copy()
+        drisk[gap] = evaluator.risk(dense[gap])
+    return dense, drisk, is_admissible_path(drisk, tau_p)
 
 
 def _dense_cost(dense: NDArray, drisk: NDArray, per: NDArray, lam: float) -> tuple[float, float]:
@@ -842,14 +878,24 @@ def _plan(start, goal, evaluator, resolution, config, rng, stop, low, high, limi
                 trees=trees,
             )
         raw_length, _ = _dense_cost(dense, _fill_nan(float(drisk[0]), drisk), per, pl.lam)
+        raw = (dense, drisk, vertex)
         if config.smoothing:
             dense, drisk, vertex = pl.smooth(dense, drisk, vertex)
         # the coarse checks skipped the risk of some points: check them now
-        gap = np.flatnonzero(np.isnan(drisk))
-        if len(gap):
-            drisk = drisk.copy()
-            drisk[gap] = evaluator.risk(dense[gap])
-        ok = is_admissible_path(drisk, pl.tau_p)
+        dense, drisk, ok = _check_gaps(evaluator, dense, drisk, pl.tau_p)
+        if not ok and not pl.fine and config.smoothing:
+            # a shortcut grazed U = tau between its coarse points: if the tree's own
+            # path holds, smooth it again with every shortcut point checked (far
+            # cheaper than searching again)
+            r_dense, r_drisk, r_ok = _check_gaps(evaluator, raw[0], raw[1], pl.tau_p)
+            if r_ok:
+                logger.debug("A-RRT*: a coarse-checked shortcut grazes U = tau; re-smoothing")
+                pl.verify_shortcuts = True
+                dense, drisk, vertex = pl.smooth(r_dense, r_drisk, raw[2])
+                pl.verify_shortcuts = False
+                dense, drisk, ok = _check_gaps(evaluator, dense, drisk, pl.tau_p)
+                if not ok:  # pragma: no cover - every shortcut point was checked
+                    raise RuntimeError("A-RRT*: a fully checked shortcut failed its final check")
         t_smooth += time.perf_counter() - tb
         if ok:
             break

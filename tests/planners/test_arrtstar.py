@@ -280,3 +280,31 @@ def test_config_validation_and_kernel_threads():
     with kernel_threads(1):
         assert numba.get_num_threads() == 1
     assert numba.get_num_threads() == before
+
+
+def test_a_grazing_shortcut_is_resmoothed_not_replanned(world, monkeypatch):
+    """When the final check finds a coarse-checked shortcut grazing U = τ between its checked
+    points, the tree's own path is smoothed again with every accepted shortcut point
+    evaluated — no second search — and the result is still densely admissible."""
+    import hrc_ompl.planners.core as core
+
+    _, checker, blocked, _, _ = world
+    calls = {"gaps": 0, "complete": 0}
+    real_gaps, real_complete = core._check_gaps, core._Planner._complete
+
+    def failing_once(evaluator, dense, drisk, tau_p):
+        calls["gaps"] += 1
+        d, r, ok = real_gaps(evaluator, dense, drisk, tau_p)
+        return d, r, ok and calls["gaps"] > 1  # the first smoothed path "grazes"
+
+    def counting(self, chosen, drisk):
+        calls["complete"] += 1
+        return real_complete(self, chosen, drisk)
+
+    monkeypatch.setattr(core, "_check_gaps", failing_once)
+    monkeypatch.setattr(core._Planner, "_complete", counting)
+    res = plan_joint_path(PICK, PLACE, blocked, checker, time_limit_s=2.0, seed=3)
+    assert res.ok, res.reason
+    assert calls["gaps"] == 3  # smoothed path, the raw tree path, the re-smoothed path
+    assert calls["complete"] >= 1  # accepted shortcuts were completed
+    assert _dense_ok(res.path, world, blocked).ok
