@@ -32,6 +32,8 @@ METHOD_LABELS: dict[str, str] = {
     "static_person": "static person (plan once, no rescoring)",
     "rrtconnect": "CNN-BiLSTM + APF + RRTConnect",
     "ssm": "plain SSM (ISO/TS 15066 stop/slow, no replanning)",
+    "ours_ssm": "ours + enforced SSM layer",
+    "ours_spread": "ours, capsules inflated by the forecast spread",
 }
 
 

@@ -3,6 +3,8 @@
 =====================  ==========================================================
 ``ours``               CNN-BiLSTM forecast (mean) + capsule APF + A-RRT*
 ``ours_spread``        the same with the forecast's spread inflating the capsules
+``ours_ssm``           ours with the ISO/TS 15066 SSM layer under the APF enforced
+                       (protective stop when the separation margin goes negative)
 ``constant_velocity``  constant-velocity forecast + APF + A-RRT*
 ``no_prediction``      risk of the current pose only (reactive, kinematic-only)
 ``static_person``      plan once around the person's initial pose; no rescoring
@@ -78,6 +80,16 @@ METHODS: dict[str, dict[str, Any]] = {
         "replan": True,
         "planner": "arrtstar",
         "ssm_enforce": False,
+        "nominal_around_person": False,
+    },
+    "ours_ssm": {
+        "predictor": "default",
+        "use_prediction": True,
+        "use_spread": False,
+        "rescore": True,
+        "replan": True,
+        "planner": "arrtstar",
+        "ssm_enforce": True,
         "nominal_around_person": False,
     },
     "ssm": {"rescore": False, "replan": False, "ssm_enforce": True, "nominal_around_person": False},
