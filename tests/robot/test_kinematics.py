@@ -207,8 +207,6 @@ def test_capsule_chain_has_no_gaps(robot, rng):
 
 
 def test_payload_capsule_rides_on_the_flange():
-    import pytest as _pytest
-
     from hrc_ompl.errors import InputError
     from hrc_ompl.robot import UR16e
 
@@ -220,10 +218,11 @@ def test_payload_capsule_rides_on_the_flange():
     tool = robot.tool_pose(q)
     np.testing.assert_allclose(caps_p[:, -1, 0], tool[:, :3, 3], atol=1e-12)
     np.testing.assert_allclose(caps_p[:, -1, 1], tool[:, :3, 3] + 0.2 * tool[:, :3, 2], atol=1e-12)
-    assert payload.capsule_links[-1] == "tool0" and payload.payload_capsules == 1
+    assert payload.capsule_links[-1] == "tool0"
+    assert payload.payload_capsules == 1
     assert len(robot.capsule_links) == caps.shape[1]  # the original is unchanged
     for bad in ([[0, 0, 0]], [[0, 0, 0], [0, 0, np.nan]]):
-        with _pytest.raises(InputError):
+        with pytest.raises(InputError):
             robot.with_payload(bad, 0.05)
-    with _pytest.raises(InputError):
+    with pytest.raises(InputError):
         robot.with_payload([[0, 0, 0], [0, 0, 0.1]], 0.0)

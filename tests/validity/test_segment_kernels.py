@@ -151,9 +151,11 @@ def test_compiled_check_without_a_known_person(world, rng, case):
     np.testing.assert_array_equal(got.risk, want.risk)
     known = got.risk[~np.isnan(got.risk)]
     if case == "no_person":
-        assert (known == 0.0).all() and got.prefix.sum() > 0
+        assert (known == 0.0).all()
+        assert got.prefix.sum() > 0
     else:
-        assert np.isinf(known).all() and (got.prefix == 0).all()
+        assert np.isinf(known).all()
+        assert (got.prefix == 0).all()
 
 
 def test_compiled_check_with_a_payload_capsule(world, rng):
@@ -176,7 +178,8 @@ def test_compiled_check_with_a_payload_capsule(world, rng):
     np.testing.assert_allclose(got.risk, want.risk, rtol=1e-12, atol=1e-12)
     # the payload matters: the same segments scored without it differ
     bare = RiskField(robot, np.repeat(neutral_pose((0.9, 0.3), yaw=math.pi)[None], 11, 0))
-    assert (field.total(b) >= bare.total(b)).all() and (field.total(b) > bare.total(b)).any()
+    assert (field.total(b) >= bare.total(b)).all()
+    assert (field.total(b) > bare.total(b)).any()
 
 
 def test_threaded_risk_batches_give_the_same_check(world, rng):
