@@ -100,6 +100,13 @@ def make_timing(
     return timing
 
 
+#: With fixed latency, planner attempts (of ``max_nodes`` each) per call: the budget
+#: that replaces the wall-clock limit.
+FIXED_LATENCY_ATTEMPTS = 3
+#: With fixed latency, the wall-clock safety cap of one planner call (s).
+FIXED_LATENCY_WALL_CAP_S = 30.0
+
+
 def make_planner(
     config: MonitorConfig, checker: Any, planner_config: Any = None
 ) -> Callable[..., Any]:
@@ -108,10 +115,17 @@ def make_planner(
     ``config.planner`` picks A-RRT* or RRTConnect (same checker and objective);
     ``planner_config`` is handed through (None = the planner's defaults). Unless
     it fixes ``tau``, the planner plans against ``release_fraction * tau``, the
-    threshold a new trajectory must be under to be committed.
+    threshold a new trajectory must be under to be committed. With
+    ``config.latency.mode == "fixed"`` the search is bounded by
+    :data:`FIXED_LATENCY_ATTEMPTS` node budgets instead of ``time_limit_s``
+    (bit-reproducible trials).
     """
     name = config.planner
     fixed_tau = None if planner_config is None else planner_config.tau
+    # Fixed latency promises trials that are bit-reproducible whatever the machine load,
+    # so the search is bounded by a node budget (attempts x max_nodes), not by wall time;
+    # the wall limit becomes a generous safety cap that a budgeted search never reaches.
+    deterministic = config.latency.mode == "fixed"
 
     def planner(start, goal, field, *, time_limit_s, seed):
         # Imported on first use: a trial that never replans never loads OMPL.
@@ -124,6 +138,9 @@ def make_planner(
             # Plan below the monitor's release threshold (the hysteresis band).
             tau = config.tau if config.tau is not None else getattr(field, "tau", 20.0)
             cfg = replace(cfg, tau=config.release_fraction * float(tau))
+        if deterministic:
+            cfg = replace(cfg, max_attempts=cfg.max_attempts or FIXED_LATENCY_ATTEMPTS)
+            time_limit_s = max(float(time_limit_s), FIXED_LATENCY_WALL_CAP_S)
         return plan_joint_path(
             start,
             goal,

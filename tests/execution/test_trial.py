@@ -139,7 +139,10 @@ def test_methods_are_configuration():
         "static_person",
         "rrtconnect",
         "ssm",
+        "ours_ssm",
     }
+    both = method_config("ours_ssm")
+    assert (both.rescore, both.replan, both.ssm_enforce) == (True, True, True)
     ssm = method_config("ssm", tau=30.0)
     assert (ssm.rescore, ssm.replan, ssm.ssm_enforce, ssm.tau) == (False, False, True, 30.0)
     assert method_config("rrtconnect").planner == "rrtconnect"
