@@ -82,18 +82,9 @@ METHODS: dict[str, dict[str, Any]] = {
         "ssm_enforce": False,
         "nominal_around_person": False,
     },
-    "ours_ssm": {
-        "predictor": "default",
-        "use_prediction": True,
-        "use_spread": False,
-        "rescore": True,
-        "replan": True,
-        "planner": "arrtstar",
-        "ssm_enforce": True,
-        "nominal_around_person": False,
-    },
     "ssm": {"rescore": False, "replan": False, "ssm_enforce": True, "nominal_around_person": False},
 }
+METHODS["ours_ssm"] = {**METHODS["ours"], "ssm_enforce": True}
 
 
 def method_config(name: str, base: MonitorConfig | None = None, **overrides: Any) -> MonitorConfig:

@@ -45,10 +45,7 @@ def context(evaluator, m_pos: float):
         return None
     grown = ck
     if m_pos > 0.0:
-        m = float(m_pos)
-        grown = evaluator._grown.get(m)
-        if grown is None:
-            grown = evaluator._grown[m] = evaluator._margin_checker(m)
+        grown = evaluator._margin_checker(float(m_pos))
         if grown is None or getattr(grown, "backend", None) != "numba":
             return None
     robot = getattr(evaluator, "fk_robot", None) or ck.robot  # the field's, with any payload
@@ -109,7 +106,6 @@ class _NoField:
         self.checker = evaluator.checker
         self.fk_robot = evaluator.checker.robot
         self._shared_fk = True
-        self._grown = evaluator._grown
         self._margin_checker = evaluator._margin_checker
         self.field = None
 

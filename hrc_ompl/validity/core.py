@@ -276,7 +276,7 @@ class StateEvaluator:
             collision_margin_m, "collision_margin_m", allow_zero=True
         )
         self.field = None
-        self._grown: dict[float, object] = {}  # margin -> grown-workcell checker (hot path)
+        self._grown: dict[float, object] = {}  # margin -> grown-workcell checker (memo)
         self._bounds = None  # (bounded, lower, upper) arrays of the compiled path
         self._ctx_cache = None  # (key, field, kernel arrays) of the compiled path
         self.set_field(field)
@@ -315,16 +315,21 @@ class StateEvaluator:
         if f is None or fr is robot:
             self.fk_robot = robot
             return True
-        try:
-            n_l = len(robot.capsule_links)
-            home = robot.home
-            same = (
-                fr.capsule_links[:n_l] == robot.capsule_links
-                and np.array_equal(fr.capsule_radii[:n_l], robot.capsule_radii)
-                and np.array_equal(fr.capsules(home)[:, :n_l], robot.capsules(home))
-            )
-        except Exception:  # a field of another kind: no shared FK
-            return False
+        memo = getattr(self, "_fk_memo", None)  # a new field per tick, the same two robots
+        if memo is not None and memo[0] is fr and memo[1] is robot:
+            same = memo[2]
+        else:
+            try:
+                n_l = len(robot.capsule_links)
+                home = robot.home
+                same = bool(
+                    fr.capsule_links[:n_l] == robot.capsule_links
+                    and np.array_equal(fr.capsule_radii[:n_l], robot.capsule_radii)
+                    and np.array_equal(fr.capsules(home)[:, :n_l], robot.capsules(home))
+                )
+            except Exception:  # a field of another kind: no shared FK
+                same = False
+            self._fk_memo = (fr, robot, same)
         if same:
             self.fk_robot = fr
         return bool(same)
@@ -423,7 +428,10 @@ class StateEvaluator:
         ``in_collision`` call tests "workcell clearance > margin and no self
         collision". None when the checker cannot be rebuilt that way.
         """
-        key = round(float(margin), 12)
+        m = float(margin)
+        if m in self._grown:  # this evaluator's own memo (the hot path of every check)
+            return self._grown[m]
+        key = round(m, 12)
         try:
             cache = _MARGIN_CHECKERS.setdefault(self.checker, {})
         except TypeError:  # not weak-referenceable
@@ -435,6 +443,7 @@ class StateEvaluator:
             except Exception as exc:  # a checker we cannot rebuild: exact distances instead
                 logger.debug("no grown-workcell checker (%s); using pair distances", exc)
                 cache[key] = None
+        self._grown[m] = cache[key]
         return cache[key]
 
     def _margin_clear(
@@ -506,15 +515,6 @@ class StateEvaluator:
         """
         self.n_calls += 1
         free = self._in_bounds(q)
-        if caps is not None and len(q) and free.all():
-            # the hot path (check_segments): one margin, capsules given
-            m0 = float(margins[0])
-            if np.all(margins == m0):
-                ck = self.checker if m0 <= 0.0 else self._grown.get(m0)
-                if ck is None and m0 > 0.0:
-                    ck = self._grown[m0] = self._margin_checker(m0)
-                if ck is not None:
-                    return ~ck.in_collision_capsules(caps)
         if free.all():
             return self._margin_clear(q, margins, caps)
         if free.any():
